@@ -1,0 +1,294 @@
+"""Typed, validated experiment configuration (TOML, with units).
+
+The default experiment ships as ``data/default.toml``; a user's file may set only some
+keys and the rest keep their defaults. Every problem is raised as one ``ConfigError``
+line naming the file and the key. Code below this edge trusts the values.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from skelevo.errors import ConfigError
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Interval = tuple[FiniteFloat, FiniteFloat]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class Box(_Section):
+    """An axis-aligned box, metres, relative to the skeleton's own reference point.
+
+    x and y are relative to the centre of the feet in the seated start pose; z is the
+    height above the floor. For the 2D box B1, z is not used.
+    """
+
+    x: Interval
+    y: Interval
+    z: Interval = (0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Box":
+        for axis in ("x", "y"):
+            lo, hi = getattr(self, axis)
+            if not lo < hi:
+                raise ValueError(f"{axis} must be [min, max] with min < max, got [{lo}, {hi}]")
+        if self.z[0] > self.z[1]:
+            raise ValueError(f"z must be [min, max] with min <= max, got [{self.z[0]}, {self.z[1]}]")
+        return self
+
+
+class PhysicsConfig(_Section):
+    timestep: PositiveFloat = 0.004
+    """Physics timestep, s."""
+    friction: PositiveFloat = 1.0
+    """Sliding friction coefficient between body and floor."""
+    static_speed: PositiveFloat = 0.05
+    """A skeleton is static while every joint speed (rad/s) and root speed (m/s) is below this."""
+    static_time: PositiveFloat = 5.0
+    """How long a skeleton must stay static to count as settled, s (paper: 5 s)."""
+    max_time: PositiveFloat = 20.0
+    """Cap on simulated time per evaluation, s; a skeleton not settled by then does not stand."""
+    chunk_time: PositiveFloat = 1.0
+    """Simulated time per batched native call between settling checks, s."""
+
+
+class ToneConfig(_Section):
+    """The body's joint drives: position servos bounded by the skeleton's strength."""
+
+    stiffness_scale: PositiveFloat = 1.0
+    """Multiplies every dof's kp from the skeleton file."""
+    damping: NonNegativeFloat = 0.15
+    """Derivative gain as a multiple of kp, s (kv = damping * kp)."""
+    ramp_start: NonNegativeFloat = 0.0
+    """When the drives' target starts to move from the seated to the standing pose, s."""
+    ramp_time: NonNegativeFloat = 1.0
+    """The target moves linearly from the seated to the standing pose over this, s."""
+
+
+class ForcesConfig(_Section):
+    """Eq. (1): a burst of chi vertical impulses on each active bone."""
+
+    active_bones: list[int | str] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15])
+    """Active bones A_B, by 1-based index or name (paper: [1..7] u [12..15])."""
+    chi: Annotated[int, Field(ge=1, le=1000)] = 10
+    """Impulses per bone in the burst."""
+    dt: PositiveFloat = 0.1
+    """Time between impulses, s."""
+    tau: NonNegativeFloat = 0.0
+    """Start time of the burst, s; impulse k is applied at tau + k*dt."""
+    interval: Interval = (0.0, 10.0)
+    """Default feasible interval [alpha, beta] for each impulse, N·s."""
+    intervals: dict[str, Interval] = Field(default_factory=dict)
+    """Per-bone overrides of the interval, keyed by bone name, N·s."""
+    propagation: Literal["bone", "descendants"] = "descendants"
+    """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
+    over the bone and its forward sequence in proportion to mass (the paper's reading that
+    a force on a bone affects its forward sequence and not its backward one)."""
+
+    @field_validator("active_bones")
+    @classmethod
+    def _not_empty(cls, v: list) -> list:
+        if not v:
+            raise ValueError("must name at least one bone")
+        return v
+
+    @model_validator(mode="after")
+    def _intervals_ordered(self) -> "ForcesConfig":
+        for key, (lo, hi) in [("interval", self.interval), *((f"intervals.{k}", v) for k, v in self.intervals.items())]:
+            if lo > hi:
+                raise ValueError(f"{key} must be [alpha, beta] with alpha <= beta, got [{lo}, {hi}]")
+        return self
+
+
+class FitnessConfig(_Section):
+    """Eqs. (2)-(4) and the plausibility limits of a rise."""
+
+    feet_box: Box = Box(x=(-0.05, 0.35), y=(-0.25, 0.25))
+    """B1, the area on the floor for the feet, m."""
+    hips_box: Box = Box(x=(-0.10, 0.45), y=(-0.15, 0.15), z=(0.85, 1.00))
+    """B2, the volume for the hip centroid, m."""
+    head_box: Box = Box(x=(-0.15, 0.50), y=(-0.20, 0.20), z=(1.55, 1.80))
+    """B3, the volume for the head centroid, m."""
+    ground_tolerance: PositiveFloat = 0.02
+    """A sole point this close to the floor counts as on it, m."""
+    max_foot_lift: PositiveFloat = 0.10
+    """Neither foot may leave the floor by more than this during the motion, m."""
+    max_com_rise: PositiveFloat = 0.05
+    """The centre of mass may never go more than this above its final standing height, m."""
+    violation_weight: PositiveFloat = 1.0
+    """Fitness added per metre of violation of the two limits above."""
+    unsettled_penalty: NonNegativeFloat = 1.0
+    """Fitness added when the skeleton never settled, dimensionless."""
+
+
+class PoseConfig(_Section):
+    """A pose: hinge angles per joint (degrees, one per dof) and the root's pitch."""
+
+    root_pitch: FiniteFloat = 0.0
+    """Rotation of bone 1 about the lateral axis, degrees; positive leans forward."""
+    joints: dict[str, list[FiniteFloat]] = Field(default_factory=dict)
+    """Joint name -> angle of each of its dofs, degrees; joints not named stay at 0."""
+
+
+class PosesConfig(_Section):
+    """§IV: the skeletons start lying, move to seated by a scripted motion, and the tone
+    then pulls toward standing."""
+
+    lying: PoseConfig = PoseConfig(root_pitch=-90.0)
+    seated: PoseConfig = PoseConfig()
+    standing: PoseConfig = PoseConfig()
+    script_time: PositiveFloat = 2.0
+    """Duration of the scripted lying-to-seated motion, s (kinematic, identical for all)."""
+    settle_time: PositiveFloat = 2.0
+    """Physics time the seated pose settles under the tone before evolution starts, s."""
+
+
+class EvolutionConfig(_Section):
+    """§IV-V: ranking, elitism, cloning of the best, Gaussian mutation."""
+
+    population: Annotated[int, Field(ge=2, le=100_000)] = 10
+    """eta, skeletons per iteration."""
+    max_iterations: Annotated[int, Field(ge=1, le=1_000_000)] = 40
+    """Stop here if not every skeleton stands."""
+    sigma: PositiveFloat = 0.1
+    """Mutation standard deviation as a fraction of each bone's interval width."""
+    clones_per_iteration: PositiveFloat = 1.0
+    """The number of worst skeletons replaced by mutated clones of the best grows by this
+    per iteration (Table II): min(population - 1, ceil(iteration * this))."""
+    protect_standing: bool = True
+    """Skeletons that stand (fitness 0) are never replaced; they pass as elite."""
+
+
+class Config(_Section):
+    seed: Annotated[int, Field(ge=0)] = 0
+    skeleton: str = "adult-male"
+    threads: Annotated[int, Field(ge=0, le=1024)] = 0
+    """Native threads for the batched rollout; 0 means one per CPU core."""
+    physics: PhysicsConfig = PhysicsConfig()
+    poses: PosesConfig = PosesConfig()
+    tone: ToneConfig = ToneConfig()
+    forces: ForcesConfig = ForcesConfig()
+    fitness: FitnessConfig = FitnessConfig()
+    evolution: EvolutionConfig = EvolutionConfig()
+
+    @model_validator(mode="after")
+    def _timing(self) -> "Config":
+        if self.physics.static_time >= self.physics.max_time:
+            raise ValueError("physics.static_time must be shorter than physics.max_time")
+        burst_end = self.forces.tau + self.forces.chi * self.forces.dt
+        if burst_end >= self.physics.max_time:
+            raise ValueError(f"forces end at {burst_end:g} s, after physics.max_time")
+        return self
+
+    def to_toml(self) -> str:
+        """Returns this config as a TOML document that loads back to the same config."""
+        return tomli_w.dumps(_plain(self.model_dump()))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def default_config_text() -> str:
+    """Returns the shipped default config (the paper's experiment) as TOML text."""
+    return (resources.files("skelevo") / "data" / "default.toml").read_text()
+
+
+def _known_keys(model: type[BaseModel]) -> list[str]:
+    return list(model.model_fields)
+
+
+def _locate(model: type[BaseModel], loc: tuple) -> tuple[type[BaseModel] | None, str]:
+    """Returns the section model that owns the last key of a pydantic error location."""
+    current: type[BaseModel] | None = model
+    for part in loc[:-1]:
+        field = current.model_fields.get(part) if current is not None else None
+        ann = field.annotation if field is not None else None
+        current = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+    return current, str(loc[-1]) if loc else ""
+
+
+def _line_of(text: str, key: str) -> str:
+    for number, line in enumerate(text.splitlines(), 1):
+        if line.split("=")[0].strip().strip('"') == key:
+            return f" (line {number})"
+    return ""
+
+
+def _describe(error: dict, text: str) -> str:
+    loc = tuple(p for p in error["loc"] if not isinstance(p, int))
+    key = ".".join(str(p) for p in error["loc"]) or "(top level)"
+    where = key + (_line_of(text, str(loc[-1])) if loc else "")
+    if error["type"] == "extra_forbidden":
+        owner, last = _locate(Config, loc)
+        hint = ""
+        if owner is not None:
+            close = difflib.get_close_matches(last, _known_keys(owner), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(_known_keys(owner))}"
+        return f"unknown key {where}{hint}"
+    found = error.get("input")
+    found_text = "" if isinstance(found, dict) else f", found {found!r}"
+    message = error["msg"]
+    if message.startswith("Value error, "):
+        message = message[len("Value error, ") :]
+    return f"{where}: {message}{found_text}"
+
+
+def parse_config(data: dict, source: str = "<config>", text: str = "") -> Config:
+    """Returns the validated config for a TOML document already parsed into ``data``.
+
+    Keys missing from ``data`` keep their defaults. Raises ConfigError naming ``source``.
+    """
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {_describe(exc.errors()[0], text)}") from None
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Returns the config in a TOML file, or the shipped default when ``path`` is None."""
+    if path is None:
+        text, source = default_config_text(), "default config"
+    else:
+        try:
+            text = Path(path).read_text()
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: config file does not exist") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read config file ({exc})") from None
+        source = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
+    if path is not None:
+        data = _merge(tomllib.loads(default_config_text()), data)
+    return parse_config(data, source, text)
+
+
+def _merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+

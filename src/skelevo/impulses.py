@@ -1,0 +1,87 @@
+"""Eq. (1): each active bone receives a burst of chi vertical impulses at tau + k*dt.
+
+A genome is one impulse per active bone, in N·s; the burst repeats that impulse chi
+times, so the total external impulse of a skeleton is chi * sum(genome). An impulse J
+is applied as a vertical force J / h during the one physics step of length h that
+contains its instant, so results do not depend on the timestep beyond that rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skelevo.config import ForcesConfig
+from skelevo.errors import ConfigError
+from skelevo.skeleton import Skeleton
+
+
+@dataclass(frozen=True)
+class ImpulsePlan:
+    """How genomes become per-body vertical forces on given steps.
+
+    bones: the active bones' 1-based indices, in genome order (n_active,).
+    alpha, beta: feasible interval of each gene, N·s (n_active,).
+    distribution: (n_active x n_bones) share of a gene's impulse that each bone receives.
+    steps: the physics step index of each of the chi impulses (chi,).
+    """
+
+    bones: tuple[int, ...]
+    alpha: np.ndarray
+    beta: np.ndarray
+    distribution: np.ndarray
+    steps: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Returns the genome length, one gene per active bone."""
+        return len(self.bones)
+
+    def body_impulses(self, genomes: np.ndarray) -> np.ndarray:
+        """Returns the vertical impulse each bone receives per burst instant, N·s.
+
+        genomes: (n x n_active) impulses in N·s. Returns (n x n_bones).
+        """
+        return np.asarray(genomes, dtype=float) @ self.distribution
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Returns n genomes drawn uniformly from the feasible intervals, (n x n_active)."""
+        return rng.uniform(self.alpha, self.beta, size=(n, self.size))
+
+
+def resolve_bone(skeleton: Skeleton, key: int | str, where: str) -> int:
+    """Returns the 1-based index of a bone named by index or name, or raises ConfigError."""
+    try:
+        return skeleton.bone(key).index
+    except KeyError:
+        names = ", ".join(b.name for b in skeleton.bones)
+        raise ConfigError(f"{where}: unknown bone {key!r}; bones are 1..{len(skeleton.bones)} or {names}") from None
+
+
+def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> ImpulsePlan:
+    """Returns the impulse plan for a skeleton; ``timestep`` in s."""
+    bones = tuple(resolve_bone(skeleton, key, "forces.active_bones") for key in forces.active_bones)
+    if len(set(bones)) != len(bones):
+        raise ConfigError("forces.active_bones: a bone is listed twice")
+    for name in forces.intervals:
+        if resolve_bone(skeleton, name, f"forces.intervals.{name}") not in bones:
+            raise ConfigError(f"forces.intervals.{name}: bone is not in forces.active_bones")
+    intervals = {resolve_bone(skeleton, k, "forces.intervals"): v for k, v in forces.intervals.items()}
+    alpha = np.array([intervals.get(b, forces.interval)[0] for b in bones], dtype=float)
+    beta = np.array([intervals.get(b, forces.interval)[1] for b in bones], dtype=float)
+
+    n_bones = len(skeleton.bones)
+    distribution = np.zeros((len(bones), n_bones))
+    for row, index in enumerate(bones):
+        group = [skeleton.bone(index)]
+        if forces.propagation == "descendants":
+            group += list(skeleton.forward_sequence(index))
+        total = sum(b.mass for b in group)
+        for b in group:
+            distribution[row, b.index - 1] = b.mass / total
+    times = forces.tau + forces.dt * np.arange(1, forces.chi + 1)
+    steps = np.floor(times / timestep + 1e-9).astype(int)
+    if len(set(steps.tolist())) != len(steps):
+        raise ConfigError(f"forces.dt: {forces.dt:g} s is shorter than the physics timestep {timestep:g} s")
+    return ImpulsePlan(bones=bones, alpha=alpha, beta=beta, distribution=distribution, steps=steps)

@@ -1,0 +1,98 @@
+"""§IV's pre-processing: from lying on the floor to seated, once, identically for all.
+
+The scripted motion interpolates the joint angles (and the root's pitch) from the lying
+to the seated pose over ``poses.script_time``, resting on the floor: it is kinematic and
+not part of what evolution learns, as in the paper ("pre-processed and then stored").
+The seated pose then settles under gravity, contacts and the tone holding it for
+``poses.settle_time``; that physical state is where every evaluation starts. It is a
+deterministic function of the config, so it is regenerated rather than shipped, and the
+run directory stores it (``seated_state.npy``) for replay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from skelevo.config import Config, PoseConfig
+from skelevo.errors import ConfigError
+from skelevo.model import BuiltModel, pose_qpos
+
+
+@dataclass(frozen=True)
+class InitialPose:
+    """The stored start of every evaluation.
+
+    script: (frames x nq) qpos of the lying-to-seated motion at the physics timestep,
+    followed by the settling. seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0.
+    seated_ctrl, standing_ctrl: (nu,) tone targets of the two poses, rad.
+    """
+
+    script: np.ndarray
+    seated_state: np.ndarray
+    seated_ctrl: np.ndarray
+    standing_ctrl: np.ndarray
+
+
+def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
+    skeleton = built.skeleton
+    for name, angles in pose.joints.items():
+        joint = next((j for j in skeleton.joints if j.name == name and j.type == "hinge"), None)
+        if joint is None:
+            known = ", ".join(j.name for j in skeleton.joints if j.type == "hinge")
+            raise ConfigError(f"poses.{key}.joints: unknown joint {name!r}; joints are {known}")
+        if len(angles) != len(joint.dofs):
+            raise ConfigError(
+                f"poses.{key}.joints.{name}: expected {len(joint.dofs)} angles (one per dof), found {len(angles)}"
+            )
+        for k, (angle, dof) in enumerate(zip(angles, joint.dofs)):
+            lo, hi = dof.range_deg
+            if not lo <= angle <= hi:
+                raise ConfigError(f"poses.{key}.joints.{name}[{k}]: {angle:g} deg is outside the joint range [{lo:g}, {hi:g}]")
+    return pose_qpos(built, pose.joints, pose.root_pitch)
+
+
+def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
+    """Returns the scripted lying-to-seated motion and the settled seated state."""
+    model = built.model
+    poses = config.poses
+    lying = _checked_pose(built, poses.lying, "lying")
+    seated = _checked_pose(built, poses.seated, "seated")
+    standing = _checked_pose(built, poses.standing, "standing")
+    seated_ctrl = seated[built.actuator_of_qpos]
+    standing_ctrl = standing[built.actuator_of_qpos]
+
+    h = model.opt.timestep
+    frames = max(2, int(round(poses.script_time / h)))
+    script = []
+    for s in np.linspace(0.0, 1.0, frames):
+        s = 0.5 - 0.5 * math.cos(math.pi * s)  # ease in and out
+        joints = {
+            name: [(1 - s) * a + s * b for a, b in zip(_angles(poses.lying, name, n), _angles(poses.seated, name, n))]
+            for name, n in ((j.name, len(j.dofs)) for j in built.skeleton.joints if j.type == "hinge")
+        }
+        pitch = (1 - s) * poses.lying.root_pitch + s * poses.seated.root_pitch
+        script.append(pose_qpos(built, joints, pitch))
+
+    data = mujoco.MjData(model)
+    data.qpos[:] = seated
+    data.ctrl[:] = seated_ctrl
+    mujoco.mj_forward(model, data)
+    for _ in range(int(round(poses.settle_time / h))):
+        mujoco.mj_step(model, data)
+        script.append(data.qpos.copy())
+    if not np.isfinite(data.qpos).all():
+        raise ConfigError("poses.seated: the seated pose diverged while settling")
+    data.time = 0.0
+    state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return InitialPose(
+        script=np.array(script), seated_state=state, seated_ctrl=seated_ctrl, standing_ctrl=standing_ctrl
+    )
+
+
+def _angles(pose: PoseConfig, name: str, n: int) -> list[float]:
+    return list(pose.joints.get(name, [0.0] * n))

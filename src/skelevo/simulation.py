@@ -1,0 +1,211 @@
+"""Batched physics: every skeleton of a batch from the seated state to settling.
+
+All skeletons of a batch run in native threads through ``mujoco.rollout`` in chunks of
+``physics.chunk_time``; after each chunk those that have been static for
+``physics.static_time`` (or have diverged, or reached ``physics.max_time``) drop out, so
+no skeleton is simulated longer than it needs. Each skeleton runs in its own MjData:
+none can touch or influence another. The chunk grid is fixed, so the outcome of a genome
+does not depend on which batch or thread it ran in, and a replay is bit-identical.
+
+Controls per step are [tone targets (nu), xfrc_applied (6 x nbody)]: the tone's targets
+move linearly from the seated to the standing pose over ``tone.ramp_time`` from
+``forces.tau``; the impulses of Eq. (1) are vertical xfrc forces on their steps.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from skelevo.config import Config
+from skelevo.impulses import ImpulsePlan, make_plan
+from skelevo.initial_pose import make_initial_pose
+from skelevo.model import BuiltModel, build_model
+from skelevo.skeleton import load_skeleton
+
+CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything fixed for one experiment: model, start state, tone targets, impulses."""
+
+    built: BuiltModel
+    plan: ImpulsePlan
+    config: Config
+    seated_state: np.ndarray  # (nstate,) mjSTATE_FULLPHYSICS, time 0
+    seated_ctrl: np.ndarray  # (nu,) tone targets of the seated pose, rad
+    standing_ctrl: np.ndarray  # (nu,) tone targets of the standing pose, rad
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.built.model
+
+    @property
+    def timestep(self) -> float:
+        return float(self.built.model.opt.timestep)
+
+    def window_controls(self, genomes: np.ndarray, nstep: int) -> np.ndarray:
+        """Returns the controls of the first nstep steps, (n x nstep x ncontrol)."""
+        model, plan, cfg = self.built.model, self.plan, self.config
+        n = len(genomes)
+        t = np.arange(nstep) * self.timestep
+        start, ramp = cfg.tone.ramp_start, cfg.tone.ramp_time
+        progress = np.clip((t - start) / ramp, 0.0, 1.0) if ramp > 0 else (t >= start) * 1.0
+        ctrl = self.seated_ctrl + progress[:, None] * (self.standing_ctrl - self.seated_ctrl)
+        controls = np.zeros((n, nstep, model.nu + 6 * model.nbody))
+        controls[:, :, : model.nu] = ctrl
+        # xfrc layout: per body (world first) force xyz then torque xyz; z force is index 2.
+        z_columns = model.nu + 6 * self.built.body_ids + 2
+        forces = plan.body_impulses(genomes) / self.timestep  # N during one step
+        for step in plan.steps:
+            if step < nstep:
+                controls[:, step, z_columns] = forces
+        return controls
+
+    @property
+    def window_steps(self) -> int:
+        """Returns the number of steps during which controls change (ramp and burst)."""
+        ramp_end = (self.config.tone.ramp_start + self.config.tone.ramp_time) / self.timestep
+        return int(max(np.ceil(ramp_end), self.plan.steps.max() + 1))
+
+
+@dataclass
+class Outcome:
+    """What the fitness function needs from each skeleton's motion; arrays of length n.
+
+    final_sensors: (n x nsensordata) read-outs at the end. peak_com: highest centre-of-mass
+    height, m. peak_foot_lift: highest lift of either foot's lowest sole point, m.
+    settled: static for physics.static_time before physics.max_time. end_time: simulated
+    time at the end, s. diverged: the physics blew up (non-finite state or stalled time).
+    """
+
+    final_sensors: np.ndarray
+    peak_com: np.ndarray
+    peak_foot_lift: np.ndarray
+    settled: np.ndarray
+    end_time: np.ndarray
+    diverged: np.ndarray
+    trajectory: list[np.ndarray] | None = None  # per skeleton (nstep x nstate), if asked
+
+
+class Simulator:
+    """Runs batches of genomes through the scene with a persistent native thread pool."""
+
+    def __init__(self, scene: Scene, threads: int = 0):
+        self.scene = scene
+        self.threads = threads if threads > 0 else (os.cpu_count() or 1)
+        self._datas = [mujoco.MjData(scene.model) for _ in range(self.threads)]
+        self._pool = mujoco.rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
+        self.steps_simulated = 0
+
+    def close(self) -> None:
+        self._pool.close()
+
+    def __enter__(self) -> "Simulator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def run(self, genomes: np.ndarray, keep_trajectory: bool = False) -> Outcome:
+        """Returns the outcome of each genome (n x n_active impulses, N·s)."""
+        scene, cfg = self.scene, self.scene.config
+        model, layout = scene.model, scene.built.sensors
+        genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
+        n = len(genomes)
+        h = scene.timestep
+        chunk = max(1, int(round(cfg.physics.chunk_time / h)))
+        window = scene.window_steps
+        first = int(np.ceil(window / chunk)) * chunk
+        max_steps = int(np.ceil(cfg.physics.max_time / h))
+        static_needed = int(np.ceil(cfg.physics.static_time / h))
+        qvel = slice(1 + model.nq, 1 + model.nq + model.nv)
+
+        state = np.tile(scene.seated_state, (n, 1))
+        peak_com = np.full(n, -np.inf)
+        peak_lift = np.full(n, -np.inf)
+        static_run = np.zeros(n, dtype=int)
+        settled = np.zeros(n, dtype=bool)
+        diverged = np.zeros(n, dtype=bool)
+        steps_done = np.zeros(n, dtype=int)
+        final_sensors = np.zeros((n, model.nsensordata))
+        trajectory: list[list[np.ndarray]] | None = [[] for _ in range(n)] if keep_trajectory else None
+        active = np.arange(n)
+        constant = np.concatenate([scene.standing_ctrl, np.zeros(6 * model.nbody)])[None, None, :]
+
+        t0 = 0
+        while len(active):
+            nstep = first if t0 == 0 else min(chunk, max_steps - t0)
+            controls = scene.window_controls(genomes[active], nstep) if t0 == 0 else constant
+            states, sensors = self._pool.rollout(
+                [model] * len(active),
+                self._datas,
+                state[active],
+                controls,
+                control_spec=CONTROL_SPEC,
+                nstep=nstep,
+            )
+            self.steps_simulated += nstep * len(active)
+            expected_time = (t0 + np.arange(1, nstep + 1)) * h
+            stalled = np.abs(states[:, :, 0] - expected_time) > 0.5 * h
+            bad = ~np.isfinite(states).all(axis=(1, 2)) | stalled.any(axis=1)
+            com_z = sensors[:, :, layout.com][:, :, 2]
+            soles = sensors[:, :, layout.soles].reshape(len(active), nstep, layout.n_feet, 4, 3)
+            foot_lift = soles[..., 2].min(axis=3).max(axis=2)  # (batch x nstep)
+            peak_com[active] = np.maximum(peak_com[active], com_z.max(axis=1))
+            peak_lift[active] = np.maximum(peak_lift[active], foot_lift.max(axis=1))
+            speed = np.abs(states[:, :, qvel]).max(axis=2)
+            still = speed < cfg.physics.static_speed
+            still[:, : max(0, window - t0)] = False  # stillness counts only after the burst
+            run = static_run[active]
+            done_at = np.full(len(active), -1)
+            for k in range(nstep):  # (cheap: nstep x batch booleans)
+                run = np.where(still[:, k], run + 1, 0)
+                newly = (run >= static_needed) & (done_at < 0)
+                done_at[newly] = k
+            static_run[active] = run
+            ended = t0 + nstep >= max_steps
+            for row, idx in enumerate(active):
+                stop = done_at[row] if done_at[row] >= 0 else nstep - 1
+                if trajectory is not None:
+                    trajectory[idx].append(states[row, : stop + 1])
+                final_sensors[idx] = sensors[row, stop]
+                steps_done[idx] = t0 + stop + 1
+                state[idx] = states[row, stop]
+            settled[active] = done_at >= 0
+            diverged[active] = bad
+            keep = (done_at < 0) & ~bad & (not ended)
+            active = active[keep]
+            t0 += nstep
+        settled &= ~diverged
+        return Outcome(
+            final_sensors=final_sensors,
+            peak_com=peak_com,
+            peak_foot_lift=peak_lift,
+            settled=settled,
+            end_time=steps_done * h,
+            diverged=diverged,
+            trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
+        )
+
+
+def make_scene(config: Config) -> Scene:
+    """Returns the scene of an experiment: skeleton -> model -> initial pose -> impulses."""
+    skeleton = load_skeleton(config.skeleton)
+    built = build_model(skeleton, config.physics, config.tone)
+    plan = make_plan(skeleton, config.forces, config.physics.timestep)
+    start = make_initial_pose(built, config)
+    return Scene(
+        built=built,
+        plan=plan,
+        config=config,
+        seated_state=start.seated_state,
+        seated_ctrl=start.seated_ctrl,
+        standing_ctrl=start.standing_ctrl,
+    )

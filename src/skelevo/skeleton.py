@@ -1,0 +1,229 @@
+"""The skeletal model of the paper (§III, Table I, Fig. 2): bones, joints and the tree.
+
+A skeleton is data: a TOML file (see ``data/adult-male.skeleton.toml``) lists every bone
+with its 1-based index (as in Table I), parent, joint, mass properties and collision
+geometry. This module reads such a file into immutable dataclasses and answers the
+paper's two questions about the tree: the forward sequence of a bone (all bones below
+it) and its backward sequence (the path from it to the root).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+from skelevo.errors import ConfigError
+
+DEFAULT_SKELETON = "adult-male"
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One hinge degree of freedom of a joint.
+
+    axis: unit vector in the parent bone's frame; positive rotation is flexion,
+    abduction or the stated direction. range_deg: (min, max) in degrees.
+    strength: (negative, positive) torque limits in N·m. kp: tone stiffness in N·m/rad.
+    """
+
+    axis: tuple[float, float, float]
+    range_deg: tuple[float, float]
+    strength: tuple[float, float]
+    kp: float
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A joint of Table I: the root's free joint, or one to three hinges."""
+
+    name: str
+    type: str  # "free" or "hinge"
+    dofs: tuple[Dof, ...]
+
+
+@dataclass(frozen=True)
+class Geom:
+    """A collision and display primitive in the bone's frame (metres)."""
+
+    type: str  # "box" (half sizes), "sphere" (radius), "capsule" (radius, fromto)
+    size: tuple[float, ...]
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    fromto: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Bone:
+    """A rigid bone. Positions are metres in the parent's frame (offset) or its own.
+
+    offset: position of this bone's frame (its proximal joint) in the parent's frame in
+    the standing reference pose. com: centre of mass in its own frame. gyration: radii of
+    gyration about its own x, y, z axes in metres (inertia = mass * gyration**2).
+    joint: None for a bone rigidly attached to its parent.
+    """
+
+    index: int
+    name: str
+    parent: str | None
+    offset: tuple[float, float, float]
+    mass: float
+    com: tuple[float, float, float]
+    gyration: tuple[float, float, float]
+    geoms: tuple[Geom, ...]
+    joint: Joint | None
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A tree of bones rooted at bone 1, with the bones the fitness function needs."""
+
+    name: str
+    stature: float  # metres
+    mass: float  # kilograms
+    bones: tuple[Bone, ...]
+    feet: tuple[str, ...]
+    hips: tuple[str, ...]
+    head: str
+
+    def bone(self, key: int | str) -> Bone:
+        """Returns the bone with this 1-based index or name."""
+        for bone in self.bones:
+            if bone.index == key or bone.name == key:
+                return bone
+        raise KeyError(f"no bone {key!r} in skeleton {self.name!r}")
+
+    @cached_property
+    def joints(self) -> tuple[Joint, ...]:
+        """Returns the joints in bone order (Table I's 16 for the default skeleton)."""
+        return tuple(b.joint for b in self.bones if b.joint is not None)
+
+    @cached_property
+    def _children(self) -> dict[str, tuple[str, ...]]:
+        children: dict[str, list[str]] = {b.name: [] for b in self.bones}
+        for b in self.bones:
+            if b.parent is not None:
+                children[b.parent].append(b.name)
+        return {k: tuple(v) for k, v in children.items()}
+
+    def children(self, key: int | str) -> tuple[Bone, ...]:
+        """Returns the bones directly attached below this one."""
+        return tuple(self.bone(n) for n in self._children[self.bone(key).name])
+
+    def forward_sequence(self, key: int | str) -> tuple[Bone, ...]:
+        """Returns every bone below this one (its descendants), depth first, itself excluded."""
+        out: list[Bone] = []
+        stack = list(reversed(self.children(key)))
+        while stack:
+            bone = stack.pop()
+            out.append(bone)
+            stack.extend(reversed(self.children(bone.name)))
+        return tuple(out)
+
+    def backward_sequence(self, key: int | str) -> tuple[Bone, ...]:
+        """Returns the bones from this one's parent up to the root, in that order."""
+        out: list[Bone] = []
+        bone = self.bone(key)
+        while bone.parent is not None:
+            bone = self.bone(bone.parent)
+            out.append(bone)
+        return tuple(out)
+
+
+def _parse(data: dict, source: str) -> Skeleton:
+    def fail(msg: str) -> ConfigError:
+        return ConfigError(f"{source}: {msg}")
+
+    try:
+        bones = []
+        for raw in data["bones"]:
+            joint = None
+            if "joint" in raw:
+                j = raw["joint"]
+                kind = j.get("type", "hinge")
+                dofs = tuple(
+                    Dof(
+                        axis=tuple(float(a) for a in d["axis"]),
+                        range_deg=tuple(float(r) for r in d["range"]),
+                        strength=tuple(float(s) for s in d["strength"]),
+                        kp=float(d["kp"]),
+                    )
+                    for d in j.get("dofs", [])
+                )
+                if kind == "hinge" and not dofs:
+                    raise fail(f"joint {j['name']!r} has no dofs")
+                joint = Joint(name=j["name"], type=kind, dofs=dofs)
+            geoms = tuple(
+                Geom(
+                    type=g["type"],
+                    size=tuple(float(s) for s in g["size"]),
+                    pos=tuple(float(p) for p in g.get("pos", (0.0, 0.0, 0.0))),
+                    fromto=tuple(float(p) for p in g["fromto"]) if "fromto" in g else None,
+                )
+                for g in raw["geoms"]
+            )
+            bones.append(
+                Bone(
+                    index=int(raw["index"]),
+                    name=raw["name"],
+                    parent=raw.get("parent") or None,
+                    offset=tuple(float(o) for o in raw["offset"]),
+                    mass=float(raw["mass"]),
+                    com=tuple(float(c) for c in raw["com"]),
+                    gyration=tuple(float(r) for r in raw["gyration"]),
+                    geoms=geoms,
+                    joint=joint,
+                )
+            )
+        skeleton = Skeleton(
+            name=data["name"],
+            stature=float(data["stature"]),
+            mass=float(data["mass"]),
+            bones=tuple(bones),
+            feet=tuple(data["feet"]),
+            hips=tuple(data["hips"]),
+            head=data["head"],
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise fail(f"malformed skeleton data ({type(exc).__name__}: {exc})") from None
+    names = [b.name for b in skeleton.bones]
+    if len(set(names)) != len(names):
+        raise fail("duplicate bone names")
+    if [b.index for b in skeleton.bones] != list(range(1, len(names) + 1)):
+        raise fail("bone indices must be 1..N in file order")
+    roots = [b for b in skeleton.bones if b.parent is None]
+    if len(roots) != 1 or roots[0].index != 1 or roots[0].joint is None or roots[0].joint.type != "free":
+        raise fail("bone 1 must be the only root and carry the free joint")
+    seen: set[str] = set()
+    for b in skeleton.bones:
+        if b.parent is not None and b.parent not in seen:
+            raise fail(f"bone {b.name!r}: parent {b.parent!r} must be listed before it")
+        seen.add(b.name)
+    for name in (*skeleton.feet, *skeleton.hips, skeleton.head):
+        if name not in seen:
+            raise fail(f"unknown bone {name!r} named as foot, hip or head")
+    return skeleton
+
+
+def load_skeleton(name_or_path: str = DEFAULT_SKELETON) -> Skeleton:
+    """Returns a shipped skeleton by name, or the skeleton in a TOML file at a path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read skeleton file ({exc.strerror})") from None
+        source = str(path)
+    else:
+        res = resources.files("skelevo") / "data" / f"{name_or_path}.skeleton.toml"
+        if not res.is_file():
+            raise ConfigError(f"unknown skeleton {name_or_path!r}; shipped: {DEFAULT_SKELETON!r}")
+        text, source = res.read_text(), f"skeleton {name_or_path!r}"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
+    return _parse(data, source)
