@@ -116,11 +116,11 @@ class ForcesConfig(_Section):
 class FitnessConfig(_Section):
     """Eqs. (2)-(4) and the plausibility limits of a rise."""
 
-    feet_box: Box = Box(x=(-0.05, 0.35), y=(-0.25, 0.25))
+    feet_box: Box = Box(x=(-0.20, 0.30), y=(-0.25, 0.25))
     """B1, the area on the floor for the feet, m."""
-    hips_box: Box = Box(x=(-0.10, 0.45), y=(-0.15, 0.15), z=(0.85, 1.00))
+    hips_box: Box = Box(x=(-0.25, 0.25), y=(-0.15, 0.15), z=(0.85, 1.00))
     """B2, the volume for the hip centroid, m."""
-    head_box: Box = Box(x=(-0.15, 0.50), y=(-0.20, 0.20), z=(1.55, 1.80))
+    head_box: Box = Box(x=(-0.25, 0.35), y=(-0.20, 0.20), z=(1.55, 1.80))
     """B3, the volume for the head centroid, m."""
     ground_tolerance: PositiveFloat = 0.02
     """A sole point this close to the floor counts as on it, m."""
@@ -167,7 +167,7 @@ class EvolutionConfig(_Section):
     """Mutation standard deviation as a fraction of each bone's interval width."""
     clones_per_iteration: PositiveFloat = 1.0
     """The number of worst skeletons replaced by mutated clones of the best grows by this
-    per iteration (Table II): min(population - 1, ceil(iteration * this))."""
+    per iteration (Table II): min(population - 1, max(1, ceil((iteration - 1) * this)))."""
     protect_standing: bool = True
     """Skeletons that stand (fitness 0) are never replaced; they pass as elite."""
 

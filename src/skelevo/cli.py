@@ -1,0 +1,238 @@
+"""Command line: ``skelevo run``, ``skelevo config``, ``skelevo evaluate``.
+
+Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
+without that (result.json is still written), 2 for bad input (one line, no traceback),
+130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from skelevo import __version__
+from skelevo.config import Config, default_config_text, load_config, parse_config
+from skelevo.errors import ConfigError
+
+EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line and exit 2, as for every bad input
+        raise ConfigError(f"{self.prog}: {message}")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, found {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, found {value}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="skelevo", description="Skeletons that learn to stand up by evolving impulsive forces.")
+    parser.add_argument("--version", action="version", version=f"skelevo {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run the paper's experiment (or a config's)")
+    run.add_argument("--config", help="TOML file; keys it does not set keep their defaults")
+    run.add_argument("--seed", type=_positive_int)
+    run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
+    run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
+    run.add_argument("--max-iterations", type=_positive_int)
+    run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+
+    sub.add_parser("config", help="print the default config as TOML")
+
+    ev = sub.add_parser("evaluate", help="evaluate random force vectors (and the zero vector)")
+    ev.add_argument("--random", type=_positive_int, required=True, metavar="N")
+    ev.add_argument("--seed", type=_positive_int, default=0)
+    ev.add_argument("--out", required=True, help="JSON file to write")
+    ev.add_argument("--config")
+    ev.add_argument("--threads", type=_positive_int)
+    return parser
+
+
+def _config(args: argparse.Namespace) -> Config:
+    config = load_config(args.config)
+    overrides = {
+        "seed": getattr(args, "seed", None),
+        "threads": getattr(args, "threads", None),
+    }
+    data = config.model_dump()
+    for key, value in overrides.items():
+        if value is not None:
+            data[key] = value
+    if getattr(args, "max_iterations", None) is not None:
+        data["evolution"]["max_iterations"] = args.max_iterations
+    return parse_config(data, "command line")
+
+
+def _run_dir(args: argparse.Namespace, config: Config) -> Path:
+    if args.out:
+        out = Path(args.out)
+    else:
+        out = Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        raise ConfigError(f"--out {out}: directory is not empty (use --force to write into it)")
+    return out
+
+
+def _machine() -> dict:
+    import mujoco
+
+    return {
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "skelevo": __version__,
+        "platform": platform.platform(),
+    }
+
+
+def _make_dir(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})") from None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from skelevo.evaluator import Evaluator
+    from skelevo.evolution import evolve
+    from skelevo.results import TABLE_HEADER, print_row, result_record, write_atomic, write_json, write_npy
+
+    config = _config(args)
+    out = _run_dir(args, config)
+    started = time.perf_counter()
+    with Evaluator(config) as evaluator:  # bad bones or poses fail here, before any file
+        _make_dir(out)
+        scene = evaluator.scene
+        write_atomic(out / "config.toml", config.to_toml().encode())
+        write_npy(out / "seated_state.npy", scene.seated_state)
+        print(f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
+              f"active bones {list(scene.plan.bones)}, run directory {out}", flush=True)
+        print(TABLE_HEADER, flush=True)
+        result = evolve(
+            evaluator,
+            scene.plan,
+            config.evolution,
+            np.random.default_rng(config.seed),
+            on_iteration=lambda row: print_row(row, sys.stdout),
+        )
+        steps = evaluator.simulator.steps_simulated
+    wall = time.perf_counter() - started
+    record = result_record(
+        config,
+        scene.plan,
+        result,
+        {
+            "timings": {"wall_s": wall, "simulated_steps": steps},
+            "machine": _machine(),
+            "replay": {
+                "config": "config.toml",
+                "seated_state": "seated_state.npy",
+                "note": "the best motion is the simulation of best.forces_Ns from seated_state with config.toml",
+            },
+        },
+    )
+    write_json(out / "result.json", record)
+    standing = int(result.history[-1].standing.sum())
+    verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
+    print(f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations, "
+          f"{wall:.1f} s; wrote {out / 'result.json'}", flush=True)
+    return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Returns the Wilson score 95 % interval of a proportion k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from skelevo.evaluator import Evaluator
+    from skelevo.results import write_json
+
+    config = _config(args)
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: directory {out.parent} does not exist")
+    with Evaluator(config) as evaluator:
+        plan = evaluator.plan
+        rng = np.random.default_rng(args.seed)
+        genomes = np.vstack([np.zeros((1, plan.size)), plan.sample(rng, args.random)])
+        samples = []
+        for start in range(0, len(genomes), 100):
+            batch = genomes[start : start + 100]
+            fit = evaluator(batch)
+            for j, g in enumerate(batch):
+                samples.append(
+                    {
+                        "kind": "zero" if start + j == 0 else "random",
+                        "forces_Ns": g,
+                        "fitness": fit.psi[j],
+                        "standing": fit.standing[j],
+                        "outcome": fit.reason(j),
+                        "peak_com_height_m": fit.peak_com[j],
+                        "peak_foot_lift_m": fit.peak_foot_lift[j],
+                        "total_impulse_body_weight_s": fit.impulse_bw[j],
+                    }
+                )
+    random_standing = sum(bool(s["standing"]) for s in samples[1:])
+    lo, hi = wilson_interval(random_standing, args.random)
+    summary = {
+        "zero_stands": bool(samples[0]["standing"]),
+        "zero_outcome": samples[0]["outcome"],
+        "random_samples": args.random,
+        "random_standing": random_standing,
+        "random_standing_rate": random_standing / args.random if args.random else 0.0,
+        "random_standing_rate_95ci": [lo, hi],
+        "seed": args.seed,
+    }
+    write_json(out, {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()})
+    print(f"skelevo: zero vector {'stands' if summary['zero_stands'] else 'does not stand'} ({summary['zero_outcome']}); "
+          f"{random_standing} of {args.random} random vectors stand "
+          f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        if args.command == "config":
+            sys.stdout.write(default_config_text())
+            return EXIT_OK
+        if args.command == "run":
+            return cmd_run(args)
+        return cmd_evaluate(args)
+    except ConfigError as exc:
+        print(f"skelevo: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("skelevo: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

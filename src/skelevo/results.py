@@ -1,0 +1,136 @@
+"""Results a person can look at: the live iteration table and the run directory's files.
+
+Files are written atomically (temporary file in the same directory, fsync, rename), so
+an interrupted run never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from skelevo.config import Config
+from skelevo.evolution import EvolutionResult, Iteration
+from skelevo.impulses import ImpulsePlan
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Writes data to path so that path holds either the old or the whole new content."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: Path, obj: Any) -> None:
+    write_atomic(path, (json.dumps(_jsonable(obj), indent=1) + "\n").encode())
+
+
+def write_npy(path: Path, array: np.ndarray) -> None:
+    buffer = io.BytesIO()
+    np.save(buffer, np.asarray(array), allow_pickle=False)
+    write_atomic(path, buffer.getvalue())
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None  # JSON has no inf; None means diverged
+    return value
+
+
+def _one_based(indices: list[int]) -> list[int]:
+    return [i + 1 for i in indices]
+
+
+def iteration_record(row: Iteration) -> dict:
+    """Returns one history entry of result.json (skeleton indices 1-based, as in the paper)."""
+    return {
+        "iteration": row.iteration,
+        "best": row.best + 1,
+        "cloned": _one_based(row.cloned),
+        "elite": _one_based(row.elite),
+        "fitness": row.fitness,
+        "standing": row.standing,
+        "skeletons": [
+            {
+                "index": i + 1,
+                "fitness": row.fitness[i],
+                "standing": row.standing[i],
+                "outcome": row.reasons[i],
+                "settled": row.skeletons["settled"][i],
+                "peak_com_height_m": row.skeletons["peak_com"][i],
+                "peak_foot_lift_m": row.skeletons["peak_foot_lift"][i],
+                "total_impulse_body_weight_s": row.skeletons["impulse_bw"][i],
+                "forces_Ns": row.forces[i],
+            }
+            for i in range(len(row.fitness))
+        ],
+    }
+
+
+def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, extra: dict) -> dict:
+    """Returns the content of result.json."""
+    last = result.history[-1]
+    return {
+        "success": result.success,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "seed": config.seed,
+        "population_size": config.evolution.population,
+        "active_bones": list(plan.bones),
+        "best": {
+            "index": last.best + 1,
+            "forces_Ns": last.forces[last.best],
+            "fitness": last.fitness[last.best],
+            "standing": last.standing[last.best],
+        },
+        "standing_at_end": int(last.standing.sum()),
+        "history": [iteration_record(row) for row in result.history],
+        **extra,
+        "config": config.model_dump(),
+    }
+
+
+TABLE_HEADER = f"{'iter':>4}  {'best':>4}  {'cloned + mutated':<28}  {'elite':<28}  {'best Psi':>9}  {'standing':>8}"
+
+
+def _indices(indices: list[int]) -> str:
+    text = ",".join(str(i + 1) for i in indices) or "-"
+    return text if len(text) <= 28 else text[:25] + "..."
+
+
+def print_row(row: Iteration, out: TextIO) -> None:
+    """Prints one row of the live iteration table (Table II, plus best Psi and standing)."""
+    best_psi = row.fitness[row.best]
+    psi_text = f"{best_psi:9.4f}" if math.isfinite(best_psi) else f"{'inf':>9}"
+    print(
+        f"{row.iteration:>4}  {row.best + 1:>4}  {_indices(row.cloned):<28}  {_indices(row.elite):<28}  "
+        f"{psi_text}  {int(row.standing.sum()):>4}/{len(row.standing):<3}",
+        file=out,
+        flush=True,
+    )
