@@ -14,14 +14,25 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from skelevo.errors import ConfigError
 
-PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
-Interval = tuple[FiniteFloat, FiniteFloat]
+
+
+def _int_as_float(value: Any) -> Any:
+    # Strict types, except that a TOML integer is a fine float ("10" is not, nor true).
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+def _array_as_tuple(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+PositiveFloat = Annotated[float, BeforeValidator(_int_as_float), Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, BeforeValidator(_int_as_float), Field(ge=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, BeforeValidator(_int_as_float), Field(allow_inf_nan=False)]
+Interval = Annotated[tuple[FiniteFloat, FiniteFloat], BeforeValidator(_array_as_tuple)]
 
 
 class _Section(BaseModel):
@@ -278,8 +289,8 @@ def load_config(path: str | Path | None = None) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-    if path is not None:
-        data = _merge(tomllib.loads(default_config_text()), data)
+    if path is not None:  # keys the file does not set keep the default experiment's values
+        data = _merge(load_config(None).model_dump(), data)
     return parse_config(data, source, text)
 
 

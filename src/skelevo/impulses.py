@@ -43,7 +43,14 @@ class ImpulsePlan:
 
         genomes: (n x n_active) impulses in N·s. Returns (n x n_bones).
         """
-        return np.asarray(genomes, dtype=float) @ self.distribution
+        genomes = np.asarray(genomes, dtype=float)
+        # A fixed-order sum rather than a matrix product: BLAS may sum in a different
+        # order for a different batch size, and the rise is chaotic enough that one ulp
+        # changes the outcome. A genome's forces must not depend on its batch.
+        out = np.zeros((len(genomes), self.distribution.shape[1]))
+        for gene in range(self.size):
+            out += genomes[:, gene, None] * self.distribution[gene]
+        return out
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Returns n genomes drawn uniformly from the feasible intervals, (n x n_active)."""

@@ -150,6 +150,9 @@ class Simulator:
                 controls,
                 control_spec=CONTROL_SPEC,
                 nstep=nstep,
+                # Every chunk starts the solver cold, so that a skeleton's motion never
+                # depends on what the thread's MjData simulated before (batch, thread).
+                initial_warmstart=np.zeros((len(active), model.nv)),
             )
             self.steps_simulated += nstep * len(active)
             expected_time = (t0 + np.arange(1, nstep + 1)) * h

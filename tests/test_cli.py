@@ -1,0 +1,106 @@
+import json
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from skelevo.cli import main, wilson_interval
+from skelevo.config import Config, load_config
+
+
+def _error_of(capsys, argv):
+    """Runs the CLI, returns (exit status, stderr) and checks stdout is empty of tracebacks."""
+    status = main(argv)
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err + captured.out
+    return status, captured.err
+
+
+BAD_CONFIGS = {
+    "unknown key": ("[evolution]\npopulaton = 10\n", "did you mean 'population'"),
+    "unknown bone": ("[forces]\nactive_bones = [1, 'Tail']\n", "unknown bone 'Tail'"),
+    "bone out of range": ("[forces]\nactive_bones = [1, 21]\n", "unknown bone 21"),
+    "duplicate bone": ("[forces]\nactive_bones = [1, 'Spine1']\n", "listed twice"),
+    "wrong type": ("[evolution]\npopulation = 'ten'\n", "evolution.population"),
+    "empty active bones": ("[forces]\nactive_bones = []\n", "at least one bone"),
+    "inverted interval": ("[forces]\ninterval = [5.0, 1.0]\n", "alpha <= beta"),
+    "inverted box": ("[fitness.hips_box]\nx = [0.5, -0.5]\n", "min < max"),
+    "population under two": ("[evolution]\npopulation = 1\n", "evolution.population"),
+    "non-positive timestep": ("[physics]\ntimestep = 0.0\n", "physics.timestep"),
+    "infinite number": ("[forces]\ndt = inf\n", "forces.dt"),
+    "toml syntax": ("[forces\n", "TOML syntax error"),
+    "unknown pose joint": ("[poses.seated.joints]\nTail = [1.0]\n", "unknown joint 'Tail'"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_CONFIGS))
+def test_a_bad_config_gets_one_clear_line_exit_two_and_nothing_written(name, tmp_path, capsys):
+    text, expected = BAD_CONFIGS[name]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "run"
+    status, err = _error_of(capsys, ["run", "--config", str(path), "--out", str(out)])
+    assert status == 2
+    assert err.count("\n") == 1 and expected in err, err
+    assert not out.exists()
+
+
+def test_a_missing_config_file_is_a_clear_error(tmp_path, capsys):
+    status, err = _error_of(capsys, ["run", "--config", str(tmp_path / "nope.toml")])
+    assert status == 2 and "does not exist" in err
+
+
+def test_bad_command_line_values_exit_two(capsys):
+    status, err = _error_of(capsys, ["run", "--seed", "-3"])
+    assert status == 2 and err.count("\n") == 1
+
+
+def test_a_run_refuses_a_non_empty_directory(tmp_path, capsys):
+    (tmp_path / "keep.txt").write_text("precious")
+    status, err = _error_of(capsys, ["run", "--out", str(tmp_path)])
+    assert status == 2 and "not empty" in err
+    assert (tmp_path / "keep.txt").read_text() == "precious"
+
+
+def test_the_printed_default_config_loads_back_to_the_default(capsys, tmp_path):
+    assert main(["config"]) == 0
+    text = capsys.readouterr().out
+    path = tmp_path / "default.toml"
+    path.write_text(text)
+    assert load_config(path) == load_config()
+    assert Config.model_validate(tomllib.loads(load_config().to_toml())) == load_config()
+
+
+def test_a_partial_config_keeps_the_other_defaults(tmp_path):
+    path = tmp_path / "partial.toml"
+    path.write_text("seed = 7\n[evolution]\nsigma = 0.2\n")
+    config, default = load_config(path), load_config()
+    assert config.seed == 7 and config.evolution.sigma == 0.2
+    assert config.forces == default.forces and config.poses == default.poses
+
+
+def test_evaluate_writes_each_vector_forces_fitness_and_whether_it_stands(tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--random", "3", "--seed", "1", "--out", str(out), "--threads", "2"]) == 0
+    report = json.loads(out.read_text())
+    assert len(report["samples"]) == 4 and report["samples"][0]["kind"] == "zero"
+    assert report["summary"]["zero_stands"] is False
+    for sample in report["samples"]:
+        assert {"forces_Ns", "fitness", "standing", "peak_com_height_m"} <= set(sample)
+
+
+def test_wilson_interval_brackets_the_proportion():
+    lo, hi = wilson_interval(10, 1000)
+    assert lo < 0.01 < hi and 0.004 < lo and hi < 0.02
+
+
+def test_the_console_script_reports_errors_without_a_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[forces]\nchi = -1\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "skelevo.cli", "run", "--config", str(bad)], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("skelevo: error:") and "forces.chi" in proc.stderr
+    assert "Traceback" not in proc.stderr
