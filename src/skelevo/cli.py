@@ -8,7 +8,6 @@ without that (result.json is still written), 2 for bad input (one line, no trace
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import platform
 import sys
@@ -61,6 +60,13 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", required=True, help="JSON file to write")
     ev.add_argument("--config")
     ev.add_argument("--threads", type=_positive_int)
+
+    rp = sub.add_parser("replay", help="re-simulate one skeleton of a run and save its motion")
+    rp.add_argument("run_dir")
+    rp.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    rp.add_argument("--fps", type=float, default=60.0)
+    rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
     return parser
 
 
@@ -217,15 +223,32 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    import io
+
+    from skelevo.replay import frames_at, replay
+    from skelevo.results import write_atomic
+
+    if not 1.0 <= args.fps <= 1000.0:
+        raise ConfigError(f"--fps: expected 1..1000, found {args.fps:g}")
+    motion = replay(Path(args.run_dir), args.skeleton, args.iteration)
+    frames = frames_at(motion, args.fps)
+    buffer = io.BytesIO()
+    np.savez(buffer, qpos=frames, fps=args.fps, rise_start_s=motion.rise_start * motion.timestep, forces_Ns=motion.forces)
+    write_atomic(Path(args.out), buffer.getvalue())
+    print(f"skelevo: {len(frames)} frames at {args.fps:g} fps, fitness {motion.fitness:.4f}, "
+          f"{'standing' if motion.standing else 'not standing'}; wrote {args.out}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
-        if args.command == "run":
-            return cmd_run(args)
-        return cmd_evaluate(args)
+        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay}
+        return commands[args.command](args)
     except ConfigError as exc:
         print(f"skelevo: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -41,6 +41,7 @@ class Scene:
     seated_state: np.ndarray  # (nstate,) mjSTATE_FULLPHYSICS, time 0
     seated_ctrl: np.ndarray  # (nu,) tone targets of the seated pose, rad
     standing_ctrl: np.ndarray  # (nu,) tone targets of the standing pose, rad
+    script: np.ndarray  # (frames x nq) the scripted lying-to-seated motion and settling
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -211,4 +212,5 @@ def make_scene(config: Config) -> Scene:
         seated_state=start.seated_state,
         seated_ctrl=start.seated_ctrl,
         standing_ctrl=start.standing_ctrl,
+        script=start.script,
     )
