@@ -64,3 +64,37 @@ def test_the_run_directory_replays_the_best_motion_exactly(short_run):
     assert motion.fitness == result["best"]["fitness"]
     assert np.array_equal(motion.forces, result["best"]["forces_Ns"])
     assert 0 < motion.rise_start < len(motion.qpos)
+
+
+def test_the_default_experiment_stands_every_skeleton_up_plausibly(tmp_path):
+    status, result, _ = _run(tmp_path, "default")
+    assert status == 0 and result["success"] and result["iterations"] <= 40
+    last = result["history"][-1]
+    assert all(last["standing"]) and result["standing_at_end"] == 10
+    for skeleton in last["skeletons"]:
+        assert skeleton["peak_foot_lift_m"] <= 0.10  # no hop
+        assert skeleton["peak_com_height_m"] <= 1.0 + 0.06  # no throw: CoM ends near 1.0 m
+
+
+def test_a_standing_final_pose_is_a_human_standing(tmp_path):
+    status, result, out = _run(tmp_path, "stand", "--seed", "1")
+    assert status == 0
+    from skelevo.config import load_config
+    from skelevo.evaluator import Evaluator
+
+    motion = replay(out)
+    assert motion.standing
+    with Evaluator(load_config(out / "config.toml"), threads=1) as evaluator:
+        built = evaluator.scene.built
+        import mujoco
+
+        data = mujoco.MjData(built.model)
+        data.qpos[:] = motion.qpos[-1]
+        mujoco.mj_forward(built.model, data)
+    knees = [np.degrees(motion.qpos[-1][built.hinge_qpos[k][0]]) for k in ("L-Knee", "R-Knee")]
+    assert max(knees) < 20  # nearly straight
+    assert data.site("Head:centroid").xpos[2] > 1.55
+    soles = data.sensordata[built.sensors.soles].reshape(-1, 3)
+    assert np.all(np.abs(soles[:, 2]) < 0.02)  # both feet flat on the floor
+    head, hips = data.site("Head:centroid").xpos, data.sensordata[built.sensors.hips].reshape(-1, 3).mean(axis=0)
+    assert head[2] > hips[2] > soles[:, 2].max() + 0.8

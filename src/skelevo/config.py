@@ -81,7 +81,7 @@ class ToneConfig(_Section):
 
     stiffness_scale: PositiveFloat = 1.0
     """Multiplies every dof's kp from the skeleton file."""
-    damping: NonNegativeFloat = 0.15
+    damping: NonNegativeFloat = 0.3
     """Derivative gain as a multiple of kp, s (kv = damping * kp)."""
     ramp_start: NonNegativeFloat = 0.0
     """When the drives' target starts to move from the seated to the standing pose, s."""
@@ -94,15 +94,15 @@ class ForcesConfig(_Section):
 
     active_bones: list[int | str] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15])
     """Active bones A_B, by 1-based index or name (paper: [1..7] u [12..15])."""
-    chi: Annotated[int, Field(ge=1, le=1000)] = 10
+    chi: Annotated[int, Field(ge=1, le=1000)] = 20
     """Impulses per bone in the burst."""
-    dt: PositiveFloat = 0.1
+    dt: PositiveFloat = 0.05
     """Time between impulses, s."""
     tau: NonNegativeFloat = 0.0
     """Start time of the burst, s; impulse k is applied at tau + k*dt."""
-    interval: Interval = (0.0, 10.0)
+    interval: Interval = (0.5, 3.75)
     """Default feasible interval [alpha, beta] for each impulse, N·s."""
-    intervals: dict[str, Interval] = Field(default_factory=dict)
+    intervals: dict[str, Interval] = Field(default_factory=lambda: {f"Spine{k}": (0.0, 5.0) for k in (1, 2, 3)})
     """Per-bone overrides of the interval, keyed by bone name, N·s."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
@@ -127,11 +127,11 @@ class ForcesConfig(_Section):
 class FitnessConfig(_Section):
     """Eqs. (2)-(4) and the plausibility limits of a rise."""
 
-    feet_box: Box = Box(x=(-0.20, 0.30), y=(-0.25, 0.25))
+    feet_box: Box = Box(x=(-0.50, 0.30), y=(-0.25, 0.25))
     """B1, the area on the floor for the feet, m."""
-    hips_box: Box = Box(x=(-0.25, 0.25), y=(-0.15, 0.15), z=(0.85, 1.00))
+    hips_box: Box = Box(x=(-0.55, 0.25), y=(-0.15, 0.15), z=(0.85, 1.00))
     """B2, the volume for the hip centroid, m."""
-    head_box: Box = Box(x=(-0.25, 0.35), y=(-0.20, 0.20), z=(1.55, 1.80))
+    head_box: Box = Box(x=(-0.60, 0.35), y=(-0.20, 0.20), z=(1.55, 1.80))
     """B3, the volume for the head centroid, m."""
     ground_tolerance: PositiveFloat = 0.02
     """A sole point this close to the floor counts as on it, m."""
@@ -174,8 +174,12 @@ class EvolutionConfig(_Section):
     """eta, skeletons per iteration."""
     max_iterations: Annotated[int, Field(ge=1, le=1_000_000)] = 40
     """Stop here if not every skeleton stands."""
-    sigma: PositiveFloat = 0.1
-    """Mutation standard deviation as a fraction of each bone's interval width."""
+    sigma: PositiveFloat = 0.05
+    """Mutation standard deviation as a fraction of each bone's interval width, once the
+    best skeleton stands: local refinement around a solution."""
+    search_sigma: PositiveFloat = 0.5
+    """The same while no skeleton stands yet: wider, to search (Psi gives little slope
+    between ways of falling)."""
     clones_per_iteration: PositiveFloat = 1.0
     """The number of worst skeletons replaced by mutated clones of the best grows by this
     per iteration (Table II): min(population - 1, max(1, ceil((iteration - 1) * this)))."""

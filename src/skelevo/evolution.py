@@ -63,7 +63,7 @@ def evolve(
     randomness (initial population, mutation noise).
     """
     eta = config.population
-    sigma = config.sigma * (plan.beta - plan.alpha)
+    width = plan.beta - plan.alpha
     population = plan.sample(rng, eta)
     first = evaluate(population)
     metrics = {k: np.array(getattr(first, k)) for k in PER_SKELETON}
@@ -99,6 +99,7 @@ def evolve(
             break
         if len(replaced) == 0:
             continue
+        sigma = (config.sigma if standing[best] else config.search_sigma) * width
         population = clone(population, best, replaced)
         population[replaced] = clip(mutate(rng, population[replaced], sigma), plan.alpha, plan.beta)
         fresh = evaluate(population[replaced])
