@@ -1,10 +1,14 @@
 import json
 
+import mujoco
 import numpy as np
 import pytest
 
 from skelevo.cli import main
+from skelevo.config import load_config
+from skelevo.model import build_model
 from skelevo.replay import replay
+from skelevo.skeleton import load_skeleton
 
 
 def _run(tmp_path, name, *extra):
@@ -79,18 +83,13 @@ def test_the_default_experiment_stands_every_skeleton_up_plausibly(tmp_path):
 def test_a_standing_final_pose_is_a_human_standing(tmp_path):
     status, result, out = _run(tmp_path, "stand", "--seed", "1")
     assert status == 0
-    from skelevo.config import load_config
-    from skelevo.evaluator import Evaluator
-
     motion = replay(out)
     assert motion.standing
-    with Evaluator(load_config(out / "config.toml"), threads=1) as evaluator:
-        built = evaluator.scene.built
-        import mujoco
-
-        data = mujoco.MjData(built.model)
-        data.qpos[:] = motion.qpos[-1]
-        mujoco.mj_forward(built.model, data)
+    config = load_config(out / "config.toml")
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    data = mujoco.MjData(built.model)
+    data.qpos[:] = motion.qpos[-1]
+    mujoco.mj_forward(built.model, data)
     knees = [np.degrees(motion.qpos[-1][built.hinge_qpos[k][0]]) for k in ("L-Knee", "R-Knee")]
     assert max(knees) < 20  # nearly straight
     assert data.site("Head:centroid").xpos[2] > 1.55

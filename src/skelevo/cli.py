@@ -26,7 +26,7 @@ EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line and exit 2, as for every bad input
-        raise ConfigError(f"{self.prog}: {message}")
+        raise ConfigError(message)
 
 
 def _positive_int(text: str) -> int:
@@ -85,6 +85,17 @@ def _config(args: argparse.Namespace) -> Config:
     return parse_config(data, "command line")
 
 
+def _evaluator(args: argparse.Namespace, config: Config):
+    """Returns the evaluator, naming the config file in errors found while building it
+    (unknown bones or joints, poses outside joint ranges)."""
+    from skelevo.evaluator import Evaluator
+
+    try:
+        return Evaluator(config)
+    except ConfigError as exc:
+        raise ConfigError(f"{args.config or 'default config'}: {exc}") from None
+
+
 def _run_dir(args: argparse.Namespace, config: Config) -> Path:
     if args.out:
         out = Path(args.out)
@@ -120,14 +131,13 @@ def _make_dir(out: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from skelevo.evaluator import Evaluator
     from skelevo.evolution import evolve
     from skelevo.results import TABLE_HEADER, print_row, result_record, write_atomic, write_json, write_npy
 
     config = _config(args)
     out = _run_dir(args, config)
     started = time.perf_counter()
-    with Evaluator(config) as evaluator:  # bad bones or poses fail here, before any file
+    with _evaluator(args, config) as evaluator:  # bad bones or poses fail here, before any file
         _make_dir(out)
         scene = evaluator.scene
         write_atomic(out / "config.toml", config.to_toml().encode())
@@ -177,14 +187,13 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.evaluator import Evaluator
     from skelevo.results import write_json
 
     config = _config(args)
     out = Path(args.out)
     if not out.parent.is_dir():
         raise ConfigError(f"--out {out}: directory {out.parent} does not exist")
-    with Evaluator(config) as evaluator:
+    with _evaluator(args, config) as evaluator:
         plan = evaluator.plan
         rng = np.random.default_rng(args.seed)
         genomes = np.vstack([np.zeros((1, plan.size)), plan.sample(rng, args.random)])
