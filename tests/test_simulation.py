@@ -60,3 +60,11 @@ def test_total_impulse_is_reported_as_a_multiple_of_body_weight_times_one_second
     fit, _ = evaluate(evaluator.simulator, evaluator.goal, genome)
     expected = evaluator.scene.config.forces.chi * 2.0 * evaluator.plan.size / (73.0 * GRAVITY)
     assert np.isclose(fit.impulse_bw[0], expected)
+
+
+def test_impulses_of_three_body_weights_throw_the_body_and_never_count(evaluator):
+    genome = np.full((1, evaluator.plan.size), 10.0)  # 20 x 11 x 10 N·s = 3 x body weight x 1 s
+    fit = evaluator(genome)
+    assert fit.impulse_bw[0] > 2.9
+    assert fit.peak_com[0] > 2.0 or fit.diverged[0]  # thrown metres up
+    assert not fit.standing[0] and fit.psi[0] > 1.0
