@@ -132,7 +132,14 @@ def _make_dir(out: Path) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from skelevo.evolution import evolve
-    from skelevo.results import TABLE_HEADER, print_row, result_record, write_atomic, write_json, write_npy
+    from skelevo.results import (
+        TABLE_HEADER,
+        print_row,
+        result_record,
+        write_atomic,
+        write_json,
+        write_npy,
+    )
 
     config = _config(args)
     out = _run_dir(args, config)
@@ -225,8 +232,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "random_standing_rate_95ci": [lo, hi],
         "seed": args.seed,
     }
-    write_json(out, {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()})
-    print(f"skelevo: zero vector {'stands' if summary['zero_stands'] else 'does not stand'} ({summary['zero_outcome']}); "
+    report = {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()}
+    write_json(out, report)
+    zero = "stands" if summary["zero_stands"] else "does not stand"
+    print(f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
           f"{random_standing} of {args.random} random vectors stand "
           f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}")
     return EXIT_OK
@@ -243,7 +252,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     motion = replay(Path(args.run_dir), args.skeleton, args.iteration)
     frames = frames_at(motion, args.fps)
     buffer = io.BytesIO()
-    np.savez(buffer, qpos=frames, fps=args.fps, rise_start_s=motion.rise_start * motion.timestep, forces_Ns=motion.forces)
+    rise_start_s = motion.rise_start * motion.timestep
+    np.savez(buffer, qpos=frames, fps=args.fps, rise_start_s=rise_start_s, forces_Ns=motion.forces)
     write_atomic(Path(args.out), buffer.getvalue())
     print(f"skelevo: {len(frames)} frames at {args.fps:g} fps, fitness {motion.fitness:.4f}, "
           f"{'standing' if motion.standing else 'not standing'}; wrote {args.out}")

@@ -75,11 +75,11 @@ def evolve(
         order = rank(fitness)
         best = int(order[0])
         done = bool(standing.all())
-        replaced = (
-            np.array([], dtype=int)
-            if done or nu == config.max_iterations
-            else choose_replaced(order, standing, clones_count(nu, eta, config.clones_per_iteration), config.protect_standing)
-        )
+        if done or nu == config.max_iterations:
+            replaced = np.array([], dtype=int)
+        else:
+            count = clones_count(nu, eta, config.clones_per_iteration)
+            replaced = choose_replaced(order, standing, count, config.protect_standing)
         row = Iteration(
             iteration=nu,
             best=best,

@@ -51,7 +51,9 @@ def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
         for k, (angle, dof) in enumerate(zip(angles, joint.dofs)):
             lo, hi = dof.range_deg
             if not lo <= angle <= hi:
-                raise ConfigError(f"poses.{key}.joints.{name}[{k}]: {angle:g} deg is outside the joint range [{lo:g}, {hi:g}]")
+                raise ConfigError(
+                    f"poses.{key}.joints.{name}[{k}]: {angle:g} deg is outside the joint range [{lo:g}, {hi:g}]"
+                )
     return pose_qpos(built, pose.joints, pose.root_pitch)
 
 
@@ -59,7 +61,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the scripted lying-to-seated motion and the settled seated state."""
     model = built.model
     poses = config.poses
-    lying = _checked_pose(built, poses.lying, "lying")
+    _checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
     seated = _checked_pose(built, poses.seated, "seated")
     standing = _checked_pose(built, poses.standing, "standing")
     seated_ctrl = seated[built.actuator_of_qpos]
