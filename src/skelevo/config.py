@@ -233,10 +233,6 @@ def default_config_text() -> str:
     return (resources.files("skelevo") / "data" / "default.toml").read_text()
 
 
-def _known_keys(model: type[BaseModel]) -> list[str]:
-    return list(model.model_fields)
-
-
 def _locate(model: type[BaseModel], loc: tuple) -> tuple[type[BaseModel] | None, str]:
     """Returns the section model that owns the last key of a pydantic error location."""
     current: type[BaseModel] | None = model
@@ -247,9 +243,15 @@ def _locate(model: type[BaseModel], loc: tuple) -> tuple[type[BaseModel] | None,
     return current, str(loc[-1]) if loc else ""
 
 
-def _line_of(text: str, key: str) -> str:
+def _line_of(text: str, loc: tuple) -> str:
+    """Returns " (line N)" for the line of ``text`` that sets the key at ``loc``, or ""."""
+    section, key = ".".join(str(p) for p in loc[:-1]), str(loc[-1])
+    current = ""
     for number, line in enumerate(text.splitlines(), 1):
-        if line.split("=")[0].strip().strip('"') == key:
+        stripped = line.strip()
+        if stripped.startswith("["):
+            current = stripped.strip("[] ")
+        elif current == section and stripped.split("=")[0].strip().strip('"') == key:
             return f" (line {number})"
     return ""
 
@@ -257,13 +259,14 @@ def _line_of(text: str, key: str) -> str:
 def _describe(error: dict, text: str) -> str:
     loc = tuple(p for p in error["loc"] if not isinstance(p, int))
     key = ".".join(str(p) for p in error["loc"]) or "(top level)"
-    where = key + (_line_of(text, str(loc[-1])) if loc else "")
+    where = key + (_line_of(text, loc) if loc else "")
     if error["type"] == "extra_forbidden":
         owner, last = _locate(Config, loc)
         hint = ""
         if owner is not None:
-            close = difflib.get_close_matches(last, _known_keys(owner), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(_known_keys(owner))}"
+            known = list(owner.model_fields)
+            close = difflib.get_close_matches(last, known, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(known)}"
         return f"unknown key {where}{hint}"
     found = error.get("input")
     found_text = "" if isinstance(found, dict) else f", found {found!r}"
