@@ -58,7 +58,7 @@ class Box(_Section):
     z: Interval = (0.0, 0.0)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Box":
+    def _ordered(self) -> Box:
         for axis in ("x", "y"):
             lo, hi = getattr(self, axis)
             if not lo < hi:
@@ -124,7 +124,7 @@ class ForcesConfig(_Section):
         return v
 
     @model_validator(mode="after")
-    def _intervals_ordered(self) -> "ForcesConfig":
+    def _intervals_ordered(self) -> ForcesConfig:
         for key, (lo, hi) in [("interval", self.interval), *((f"intervals.{k}", v) for k, v in self.intervals.items())]:
             if lo > hi:
                 raise ValueError(f"{key} must be [alpha, beta] with alpha <= beta, got [{lo}, {hi}]")
@@ -207,7 +207,7 @@ class Config(_Section):
     evolution: EvolutionConfig = EvolutionConfig()
 
     @model_validator(mode="after")
-    def _timing(self) -> "Config":
+    def _timing(self) -> Config:
         if self.physics.static_time >= self.physics.max_time:
             raise ValueError("physics.static_time must be shorter than physics.max_time")
         burst_end = self.forces.tau + self.forces.chi * self.forces.dt

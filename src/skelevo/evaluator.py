@@ -39,7 +39,7 @@ class Evaluator:
     def close(self) -> None:
         self.simulator.close()
 
-    def __enter__(self) -> "Evaluator":
+    def __enter__(self) -> Evaluator:
         return self
 
     def __exit__(self, *exc) -> None:

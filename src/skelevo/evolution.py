@@ -11,8 +11,8 @@ forces did not change are never simulated again: the simulation is deterministic
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

@@ -108,7 +108,7 @@ class Simulator:
     def close(self) -> None:
         self._pool.close()
 
-    def __enter__(self) -> "Simulator":
+    def __enter__(self) -> Simulator:
         return self
 
     def __exit__(self, *exc) -> None:
