@@ -11,7 +11,7 @@ DEFAULT = load_config().model_dump()
 values = st.one_of(
     st.none(),
     st.booleans(),
-    st.integers(-10**6, 10**6),
+    st.integers(-(10**6), 10**6),
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(max_size=8),
     st.lists(st.floats(-100, 100), max_size=3),

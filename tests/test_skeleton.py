@@ -1,13 +1,44 @@
 from skelevo.skeleton import load_skeleton
 
 TABLE_I_BONES = [
-    "Spine1", "Spine2", "Spine3", "L-Clavicle", "L-UpperArm", "L-LowerArm", "L-Hand", "L-Hip",
-    "L-UpperLeg", "L-LowerLeg", "L-Foot", "R-Clavicle", "R-UpperArm", "R-LowerArm", "R-Hand",
-    "R-Hip", "R-UpperLeg", "R-LowerLeg", "R-Foot", "Head",
+    "Spine1",
+    "Spine2",
+    "Spine3",
+    "L-Clavicle",
+    "L-UpperArm",
+    "L-LowerArm",
+    "L-Hand",
+    "L-Hip",
+    "L-UpperLeg",
+    "L-LowerLeg",
+    "L-Foot",
+    "R-Clavicle",
+    "R-UpperArm",
+    "R-LowerArm",
+    "R-Hand",
+    "R-Hip",
+    "R-UpperLeg",
+    "R-LowerLeg",
+    "R-Foot",
+    "Head",
 ]
 TABLE_I_JOINTS = [
-    "Spine1", "Spine2", "Spine3", "Neck", "L-Shoulder", "L-Elbow", "L-Wrist", "L-Hip", "L-Knee",
-    "L-Ankle", "R-Shoulder", "R-Elbow", "R-Wrist", "R-Hip", "R-Knee", "R-Ankle",
+    "Spine1",
+    "Spine2",
+    "Spine3",
+    "Neck",
+    "L-Shoulder",
+    "L-Elbow",
+    "L-Wrist",
+    "L-Hip",
+    "L-Knee",
+    "L-Ankle",
+    "R-Shoulder",
+    "R-Elbow",
+    "R-Wrist",
+    "R-Hip",
+    "R-Knee",
+    "R-Ankle",
 ]
 
 
@@ -39,7 +70,12 @@ def test_forward_sequence_is_every_descendant_and_backward_sequence_the_path_to_
     skeleton = load_skeleton()
     assert [b.name for b in skeleton.forward_sequence("L-UpperArm")] == ["L-LowerArm", "L-Hand"]
     assert [b.name for b in skeleton.backward_sequence("L-Hand")] == [
-        "L-LowerArm", "L-UpperArm", "L-Clavicle", "Spine3", "Spine2", "Spine1",
+        "L-LowerArm",
+        "L-UpperArm",
+        "L-Clavicle",
+        "Spine3",
+        "Spine2",
+        "Spine1",
     ]
     assert len(skeleton.forward_sequence("Spine1")) == 19
     assert skeleton.backward_sequence("Spine1") == ()

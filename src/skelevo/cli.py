@@ -150,8 +150,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         scene = evaluator.scene
         write_atomic(out / "config.toml", config.to_toml().encode())
         write_npy(out / "seated_state.npy", scene.seated_state)
-        print(f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
-              f"active bones {list(scene.plan.bones)}, run directory {out}", flush=True)
+        print(
+            f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
+            f"active bones {list(scene.plan.bones)}, run directory {out}",
+            flush=True,
+        )
         print(TABLE_HEADER, flush=True)
         result = evolve(
             evaluator,
@@ -179,8 +182,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_json(out / "result.json", record)
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
-    print(f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations, "
-          f"{wall:.1f} s; wrote {out / 'result.json'}", flush=True)
+    print(
+        f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations, "
+        f"{wall:.1f} s; wrote {out / 'result.json'}",
+        flush=True,
+    )
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
 
 
@@ -236,9 +242,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     report = {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()}
     write_json(out, report)
     zero = "stands" if summary["zero_stands"] else "does not stand"
-    print(f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
-          f"{random_standing} of {args.random} random vectors stand "
-          f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}")
+    print(
+        f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
+        f"{random_standing} of {args.random} random vectors stand "
+        f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}"
+    )
     return EXIT_OK
 
 
@@ -256,8 +264,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     rise_start_s = motion.rise_start * motion.timestep
     np.savez(buffer, qpos=frames, fps=args.fps, rise_start_s=rise_start_s, forces_Ns=motion.forces)
     write_atomic(Path(args.out), buffer.getvalue())
-    print(f"skelevo: {len(frames)} frames at {args.fps:g} fps, fitness {motion.fitness:.4f}, "
-          f"{'standing' if motion.standing else 'not standing'}; wrote {args.out}")
+    print(
+        f"skelevo: {len(frames)} frames at {args.fps:g} fps, fitness {motion.fitness:.4f}, "
+        f"{'standing' if motion.standing else 'not standing'}; wrote {args.out}"
+    )
     return EXIT_OK
 
 

@@ -316,4 +316,3 @@ def _merge(base: dict, override: dict) -> dict:
         else:
             out[key] = value
     return out
-

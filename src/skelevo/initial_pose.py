@@ -48,7 +48,7 @@ def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
             raise ConfigError(
                 f"poses.{key}.joints.{name}: expected {len(joint.dofs)} angles (one per dof), found {len(angles)}"
             )
-        for k, (angle, dof) in enumerate(zip(angles, joint.dofs)):
+        for k, (angle, dof) in enumerate(zip(angles, joint.dofs, strict=True)):
             lo, hi = dof.range_deg
             if not lo <= angle <= hi:
                 raise ConfigError(
@@ -73,7 +73,10 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     for s in np.linspace(0.0, 1.0, frames):
         s = 0.5 - 0.5 * math.cos(math.pi * s)  # ease in and out
         joints = {
-            name: [(1 - s) * a + s * b for a, b in zip(_angles(poses.lying, name, n), _angles(poses.seated, name, n))]
+            name: [
+                (1 - s) * a + s * b
+                for a, b in zip(_angles(poses.lying, name, n), _angles(poses.seated, name, n), strict=True)
+            ]
             for name, n in ((j.name, len(j.dofs)) for j in built.skeleton.joints if j.type == "hinge")
         }
         pitch = (1 - s) * poses.lying.root_pitch + s * poses.seated.root_pitch

@@ -201,7 +201,7 @@ def pose_qpos(built: BuiltModel, joints: dict[str, list[float]], root_pitch_deg:
     model = built.model
     qpos = model.qpos0.copy()
     for name, angles in joints.items():
-        for adr, angle in zip(built.hinge_qpos[name], angles):
+        for adr, angle in zip(built.hinge_qpos[name], angles, strict=True):
             qpos[adr] = math.radians(angle)
     qpos[3:7] = _quat_from_axis_angle([0, 1, 0], math.radians(root_pitch_deg))
     data = mujoco.MjData(model)

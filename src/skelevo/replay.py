@@ -89,4 +89,3 @@ def frames_at(motion: Motion, fps: float) -> np.ndarray:
     if (len(motion.qpos) - 1) % stride:
         frames = np.vstack([frames, motion.qpos[-1:]])
     return frames
-
