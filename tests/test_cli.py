@@ -7,6 +7,8 @@ import pytest
 
 from skelevo.cli import main, wilson_interval
 from skelevo.config import Config, load_config
+from skelevo.impulses import make_plan
+from skelevo.skeleton import load_skeleton
 
 
 def _error_of(capsys, argv):
@@ -104,3 +106,34 @@ def test_the_console_script_reports_errors_without_a_traceback(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith("skelevo: error:") and "forces.chi" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_evaluate_refuses_an_output_it_cannot_write_before_simulating(tmp_path, capsys):
+    status, err = _error_of(capsys, ["evaluate", "--random", "2", "--out", str(tmp_path)])
+    assert status == 2 and "is a directory" in err
+    status, err = _error_of(capsys, ["evaluate", "--random", "2", "--out", str(tmp_path / "no" / "x.json")])
+    assert status == 2 and "does not exist" in err
+
+
+def test_replay_of_a_directory_that_is_not_a_run_is_a_clear_error(tmp_path, capsys):
+    status, err = _error_of(capsys, ["replay", str(tmp_path), "--out", str(tmp_path / "m.npz")])
+    assert status == 2 and "no result.json" in err
+
+
+def test_downward_impulses_are_refused(tmp_path, capsys):
+    path = tmp_path / "down.toml"
+    path.write_text("[forces]\ninterval = [-1.0, 2.0]\n")
+    status, err = _error_of(capsys, ["run", "--config", str(path), "--out", str(tmp_path / "r")])
+    assert status == 2 and "upwards" in err
+
+
+def test_a_partial_config_may_choose_other_active_bones(tmp_path):
+    path = tmp_path / "legs.toml"
+    path.write_text("[forces]\nactive_bones = ['L-UpperLeg', 'R-UpperLeg']\n")
+    config = load_config(path)
+    plan = make_plan(load_skeleton(), config.forces, config.physics.timestep)
+    assert plan.bones == (9, 17)
+
+
+def test_the_shipped_default_file_and_the_typed_defaults_agree():
+    assert load_config() == Config()

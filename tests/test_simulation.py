@@ -1,7 +1,6 @@
 import numpy as np
 
 from skelevo.evaluator import evaluate
-from skelevo.fitness import GRAVITY
 from skelevo.simulation import Simulator
 
 
@@ -58,7 +57,7 @@ def test_every_skeleton_stops_once_static_for_the_required_time_or_at_the_cap(ev
 def test_total_impulse_is_reported_as_a_multiple_of_body_weight_times_one_second(evaluator):
     genome = np.full((1, evaluator.plan.size), 2.0)
     fit, _ = evaluate(evaluator.simulator, evaluator.goal, genome)
-    expected = evaluator.scene.config.forces.chi * 2.0 * evaluator.plan.size / (73.0 * GRAVITY)
+    expected = evaluator.scene.config.forces.chi * 2.0 * evaluator.plan.size / (73.0 * 9.81)
     assert np.isclose(fit.impulse_bw[0], expected)
 
 

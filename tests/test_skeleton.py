@@ -1,4 +1,7 @@
-from skelevo.skeleton import load_skeleton
+import pytest
+
+from skelevo.errors import ConfigError
+from skelevo.skeleton import load_skeleton, skeleton_text
 
 TABLE_I_BONES = [
     "Spine1",
@@ -87,3 +90,24 @@ def test_the_body_weighs_seventy_three_kilograms_in_de_leva_proportions():
     assert abs(sum(b.mass for b in skeleton.bones) - 73.0) < 1e-9
     thighs = skeleton.bone("L-UpperLeg").mass + skeleton.bone("R-UpperLeg").mass
     assert abs(thighs / 73.0 - 2 * 0.1416) < 1e-3  # de Leva: thigh 14.16 % each
+
+
+BROKEN_SKELETONS = {
+    "unknown geom type": ('type = "sphere", pos = [0.01', 'type = "cylinder", pos = [0.01', "not one of"),
+    "negative mass": ("mass = 6.14", "mass = -6.14", "must be > 0"),
+    "foot without a box": ('feet = ["L-Foot", "R-Foot"]', 'feet = ["Head", "R-Foot"]', "needs a box geom"),
+    "mass that does not add up": ("mass = 73.0", "mass = 80.0", "the bones weigh 73"),
+    "negative stiffness": ("strength = [119, 41], kp = 600", "strength = [119, 41], kp = -600", "kp > 0"),
+    "unknown parent": ('parent = "Spine2"', 'parent = "Spine9"', "must be listed before it"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN_SKELETONS))
+def test_a_broken_skeleton_file_is_one_clear_config_error(name, tmp_path):
+    old, new, expected = BROKEN_SKELETONS[name]
+    text = skeleton_text()
+    assert old in text
+    path = tmp_path / "broken.skeleton.toml"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ConfigError, match=expected):
+        load_skeleton(str(path))

@@ -21,6 +21,7 @@ import numpy as np
 from skelevo import __version__
 from skelevo.config import Config, default_config_text, load_config, parse_config
 from skelevo.errors import ConfigError
+from skelevo.skeleton import skeleton_text
 
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -149,6 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         _make_dir(out)
         scene = evaluator.scene
         write_atomic(out / "config.toml", config.to_toml().encode())
+        write_atomic(out / "skeleton.toml", skeleton_text(config.skeleton).encode())
         write_npy(out / "seated_state.npy", scene.seated_state)
         print(
             f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
@@ -201,12 +203,11 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.results import write_json
+    from skelevo.results import check_writable_file, write_json
 
     config = _config(args)
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ConfigError(f"--out {out}: directory {out.parent} does not exist")
+    check_writable_file(out)
     with _evaluator(args, config) as evaluator:
         plan = evaluator.plan
         rng = np.random.default_rng(args.seed)
@@ -254,10 +255,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     import io
 
     from skelevo.replay import frames_at, replay
-    from skelevo.results import write_atomic
+    from skelevo.results import check_writable_file, write_atomic
 
     if not 1.0 <= args.fps <= 1000.0:
         raise ConfigError(f"--fps: expected 1..1000, found {args.fps:g}")
+    check_writable_file(Path(args.out))
     motion = replay(Path(args.run_dir), args.skeleton, args.iteration)
     frames = frames_at(motion, args.fps)
     buffer = io.BytesIO()
@@ -288,6 +290,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
         sys.stdout = open(os.devnull, "w")
         return EXIT_OK
+    except OSError as exc:  # a file a person named cannot be read or written
+        print(f"skelevo: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

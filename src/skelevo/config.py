@@ -33,7 +33,11 @@ def _int_as_float(value: Any) -> Any:
 
 
 def _array_as_tuple(value: Any) -> Any:
-    return tuple(value) if isinstance(value, list) else value
+    if isinstance(value, list):
+        if len(value) != 2:
+            raise ValueError(f"expected [min, max] (two numbers), found {len(value)}")
+        return tuple(value)
+    return value
 
 
 PositiveFloat = Annotated[float, BeforeValidator(_int_as_float), Field(gt=0, allow_inf_nan=False)]
@@ -69,8 +73,8 @@ class Box(_Section):
 
 
 class PhysicsConfig(_Section):
-    timestep: PositiveFloat = 0.004
-    """Physics timestep, s."""
+    timestep: Annotated[float, BeforeValidator(_int_as_float), Field(ge=1e-4, le=0.02, allow_inf_nan=False)] = 0.004
+    """Physics timestep, s (0.1 ms to 20 ms)."""
     friction: PositiveFloat = 1.0
     """Sliding friction coefficient between body and floor."""
     static_speed: PositiveFloat = 0.05
@@ -80,7 +84,9 @@ class PhysicsConfig(_Section):
     max_time: PositiveFloat = 20.0
     """Cap on simulated time per evaluation, s; a skeleton not settled by then does not stand."""
     chunk_time: PositiveFloat = 1.0
-    """Simulated time per batched native call between settling checks, s."""
+    """Simulated time per batched native call between settling checks, s. Part of the
+    simulation's definition: the solver restarts cold at every chunk (so a genome's motion
+    never depends on its batch or thread), so another chunk_time gives other numbers."""
 
 
 class ToneConfig(_Section):
@@ -110,7 +116,8 @@ class ForcesConfig(_Section):
     interval: Interval = (0.5, 3.75)
     """Default feasible interval [alpha, beta] for each impulse, N·s."""
     intervals: dict[str, Interval] = Field(default_factory=lambda: {f"Spine{k}": (0.0, 5.0) for k in (1, 2, 3)})
-    """Per-bone overrides of the interval, keyed by bone name, N·s."""
+    """Per-bone overrides of the interval, keyed by bone name, N·s; entries for bones that
+    are not active are ignored."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that
@@ -125,9 +132,12 @@ class ForcesConfig(_Section):
 
     @model_validator(mode="after")
     def _intervals_ordered(self) -> ForcesConfig:
-        for key, (lo, hi) in [("interval", self.interval), *((f"intervals.{k}", v) for k, v in self.intervals.items())]:
+        named = [("interval", self.interval), *((f"intervals.{k}", v) for k, v in self.intervals.items())]
+        for key, (lo, hi) in named:
             if lo > hi:
                 raise ValueError(f"{key} must be [alpha, beta] with alpha <= beta, got [{lo}, {hi}]")
+            if lo < 0:
+                raise ValueError(f"{key}: impulses are upwards (Eq. 1), so alpha must be >= 0, got {lo}")
         return self
 
 
@@ -166,7 +176,19 @@ class PosesConfig(_Section):
     then pulls toward standing."""
 
     lying: PoseConfig = PoseConfig(root_pitch=-90.0)
-    seated: PoseConfig = PoseConfig()
+    seated: PoseConfig = PoseConfig(
+        root_pitch=-10.0,
+        joints={
+            **{f"{side}-Hip": [120.0, 0.0, 0.0] for side in "LR"},
+            **{f"{side}-Knee": [135.0] for side in "LR"},
+            **{f"{side}-Ankle": [5.0, 0.0] for side in "LR"},
+            "Spine2": [50.0, 0.0, 0.0],
+            "Spine3": [30.0, 0.0, 0.0],
+            **{f"{side}-Shoulder": [30.0, 10.0, 0.0] for side in "LR"},
+            **{f"{side}-Elbow": [30.0] for side in "LR"},
+        },
+    )
+    """A deep floor sit leaning back on the hands (the shipped default; see docs/method.md)."""
     standing: PoseConfig = PoseConfig()
     script_time: PositiveFloat = 2.0
     """Duration of the scripted lying-to-seated motion, s (kinematic, identical for all)."""
@@ -256,9 +278,13 @@ def _line_of(text: str, loc: tuple) -> str:
     return ""
 
 
+_UNION_BRANCHES = {"int", "str", "float", "bool"}  # pydantic adds these to union error locations
+
+
 def _describe(error: dict, text: str) -> str:
-    loc = tuple(p for p in error["loc"] if not isinstance(p, int))
-    key = ".".join(str(p) for p in error["loc"]) or "(top level)"
+    full = tuple(p for p in error["loc"] if p not in _UNION_BRANCHES)
+    loc = tuple(p for p in full if not isinstance(p, int))
+    key = ".".join(str(p) for p in full) or "(top level)"
     where = key + (_line_of(text, loc) if loc else "")
     if error["type"] == "extra_forbidden":
         owner, last = _locate(Config, loc)
@@ -270,9 +296,11 @@ def _describe(error: dict, text: str) -> str:
         return f"unknown key {where}{hint}"
     found = error.get("input")
     found_text = "" if isinstance(found, dict) else f", found {found!r}"
-    message = error["msg"]
-    if message.startswith("Value error, "):
-        message = message[len("Value error, ") :]
+    message = error["msg"].removeprefix("Value error, ")
+    if error["type"] == "value_error" and "found" in message:
+        found_text = ""  # the validator's message already says what it found
+    if error["type"] in ("model_type", "model_attributes_type", "dict_type"):
+        message = "expected a table of keys"
     return f"{where}: {message}{found_text}"
 
 

@@ -35,8 +35,6 @@ import numpy as np
 from skelevo.config import Box, FitnessConfig
 from skelevo.simulation import Outcome, Scene
 
-GRAVITY = 9.81  # m/s^2
-
 
 def distance_to_box(points: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Returns the Euclidean distance of each point to an axis-aligned box (0 inside).
@@ -140,7 +138,7 @@ def score(scene: Scene, goal: Goal, genomes: np.ndarray, outcome: Outcome) -> Fi
     psi = psi1 + psi2 + psi3 + plausibility + unsettled
     psi = np.where(outcome.diverged | ~np.isfinite(psi), np.inf, psi)
     chi = scene.config.forces.chi
-    weight = scene.built.skeleton.mass * GRAVITY
+    weight = scene.built.skeleton.mass * -scene.model.opt.gravity[2]  # N
     return Fitness(
         psi=psi,
         psi1=psi1,

@@ -71,10 +71,9 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
     bones = tuple(resolve_bone(skeleton, key, "forces.active_bones") for key in forces.active_bones)
     if len(set(bones)) != len(bones):
         raise ConfigError("forces.active_bones: a bone is listed twice")
-    for name in forces.intervals:
-        if resolve_bone(skeleton, name, f"forces.intervals.{name}") not in bones:
-            raise ConfigError(f"forces.intervals.{name}: bone is not in forces.active_bones")
-    intervals = {resolve_bone(skeleton, k, "forces.intervals"): v for k, v in forces.intervals.items()}
+    # Intervals of bones that are not active are ignored, so that a config can change the
+    # active bones without deleting the default's per-bone intervals; names are checked.
+    intervals = {resolve_bone(skeleton, k, f"forces.intervals.{k}"): v for k, v in forces.intervals.items()}
     alpha = np.array([intervals.get(b, forces.interval)[0] for b in bones], dtype=float)
     beta = np.array([intervals.get(b, forces.interval)[1] for b in bones], dtype=float)
 

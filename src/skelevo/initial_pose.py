@@ -46,7 +46,7 @@ def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
             raise ConfigError(f"poses.{key}.joints: unknown joint {name!r}; joints are {known}")
         if len(angles) != len(joint.dofs):
             raise ConfigError(
-                f"poses.{key}.joints.{name}: expected {len(joint.dofs)} angles (one per dof), found {len(angles)}"
+                f"poses.{key}.joints.{name}: expected one angle per dof ({len(joint.dofs)}), found {len(angles)}"
             )
         for k, (angle, dof) in enumerate(zip(angles, joint.dofs, strict=True)):
             lo, hi = dof.range_deg

@@ -62,12 +62,20 @@ def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = N
         raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
     record = row["skeletons"][index - 1]
     config = load_config(run_dir / "config.toml")
+    if (run_dir / "skeleton.toml").is_file():  # the skeleton as it was when the run was made
+        config = config.model_copy(update={"skeleton": str(run_dir / "skeleton.toml")})
+    try:
+        stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
     with Evaluator(config, threads=1) as evaluator:
         scene = evaluator.scene
-        stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
         if stored.shape != scene.seated_state.shape or not np.array_equal(stored, scene.seated_state):
             raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
         forces = np.array(record["forces_Ns"], dtype=float)[None, :]
+        if forces.shape[1] != scene.plan.size:
+            n, size = forces.shape[1], scene.plan.size
+            raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
         outcome = evaluator.simulator.run(forces, keep_trajectory=True)
         fitness = score(scene, evaluator.goal, forces, outcome)
     nq = scene.model.nq

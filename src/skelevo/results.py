@@ -17,6 +17,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from skelevo.config import Config
+from skelevo.errors import ConfigError
 from skelevo.evolution import EvolutionResult, Iteration
 from skelevo.impulses import ImpulsePlan
 
@@ -26,6 +27,7 @@ def write_atomic(path: Path, data: bytes) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; results are for reading
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -34,6 +36,24 @@ def write_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_writable_file(path: Path) -> None:
+    """Raises ConfigError unless a file can be written at path (before any long work)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"--out {path}: is a directory, expected a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"--out {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"--out {path}: directory {parent} is not writable")
 
 
 def write_json(path: Path, obj: Any) -> None:

@@ -189,6 +189,7 @@ def _parse(data: dict, source: str) -> Skeleton:
         if isinstance(exc, ConfigError):
             raise
         raise fail(f"malformed skeleton data ({type(exc).__name__}: {exc})") from None
+    _check_physical(skeleton, fail)
     names = [b.name for b in skeleton.bones]
     if len(set(names)) != len(names):
         raise fail("duplicate bone names")
@@ -208,20 +209,57 @@ def _parse(data: dict, source: str) -> Skeleton:
     return skeleton
 
 
-def load_skeleton(name_or_path: str = DEFAULT_SKELETON) -> Skeleton:
-    """Returns a shipped skeleton by name, or the skeleton in a TOML file at a path."""
+GEOM_SIZES = {"box": 3, "sphere": 1, "capsule": 1}  # number of sizes each geom type takes
+
+
+def _check_physical(skeleton: Skeleton, fail) -> None:
+    """Raises ConfigError (through ``fail``) for values no physical body can have."""
+    for b in skeleton.bones:
+        where = f"bone {b.name!r}"
+        if not b.mass > 0 or not all(r > 0 for r in b.gyration):
+            raise fail(f"{where}: mass and gyration radii must be > 0")
+        if not b.geoms:
+            raise fail(f"{where}: needs at least one geom")
+        for g in b.geoms:
+            if g.type not in GEOM_SIZES:
+                raise fail(f"{where}: geom type {g.type!r} is not one of {', '.join(GEOM_SIZES)}")
+            if len(g.size) != GEOM_SIZES[g.type] or not all(x > 0 for x in g.size):
+                raise fail(f"{where}: a {g.type} takes {GEOM_SIZES[g.type]} positive size(s), found {list(g.size)}")
+            if g.type == "capsule" and (g.fromto is None or len(g.fromto) != 6):
+                raise fail(f"{where}: a capsule needs fromto = [x1, y1, z1, x2, y2, z2]")
+        for k, d in enumerate(b.joint.dofs if b.joint else ()):
+            if not d.kp > 0 or min(d.strength) < 0 or not d.range_deg[0] < d.range_deg[1] or not any(d.axis):
+                raise fail(f"{where}: dof {k} needs kp > 0, strengths >= 0, range min < max and a non-zero axis")
+    total = sum(b.mass for b in skeleton.bones)
+    if abs(total - skeleton.mass) > 1e-3 * skeleton.mass:
+        raise fail(f"mass = {skeleton.mass:g} kg but the bones weigh {total:g} kg")
+    for foot in skeleton.feet:
+        if foot in {b.name for b in skeleton.bones} and not any(g.type == "box" for g in skeleton.bone(foot).geoms):
+            raise fail(f"foot {foot!r} needs a box geom (its sole corners are the feet of Eq. 2)")
+
+
+def _locate_skeleton(name_or_path: str) -> tuple[str, str]:
+    """Returns (TOML text, source name) of a shipped skeleton name or a .toml path."""
     path = Path(name_or_path)
     if path.suffix == ".toml":
         try:
-            text = path.read_text()
+            return path.read_text(), str(path)
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read skeleton file ({exc.strerror})") from None
-        source = str(path)
-    else:
-        res = resources.files("skelevo") / "data" / f"{name_or_path}.skeleton.toml"
-        if not res.is_file():
-            raise ConfigError(f"unknown skeleton {name_or_path!r}; shipped: {DEFAULT_SKELETON!r}")
-        text, source = res.read_text(), f"skeleton {name_or_path!r}"
+    res = resources.files("skelevo") / "data" / f"{name_or_path}.skeleton.toml"
+    if not res.is_file():
+        raise ConfigError(f"unknown skeleton {name_or_path!r}; shipped: {DEFAULT_SKELETON!r}")
+    return res.read_text(), f"skeleton {name_or_path!r}"
+
+
+def skeleton_text(name_or_path: str = DEFAULT_SKELETON) -> str:
+    """Returns the TOML text of a shipped skeleton or skeleton file (to store with a run)."""
+    return _locate_skeleton(name_or_path)[0]
+
+
+def load_skeleton(name_or_path: str = DEFAULT_SKELETON) -> Skeleton:
+    """Returns a shipped skeleton by name, or the skeleton in a TOML file at a path."""
+    text, source = _locate_skeleton(name_or_path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
