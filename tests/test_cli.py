@@ -5,9 +5,10 @@ import tomllib
 
 import pytest
 
-from skelevo.cli import main, wilson_interval
+from skelevo.cli import main
 from skelevo.config import Config, load_config
 from skelevo.impulses import make_plan
+from skelevo.results import wilson_interval
 from skelevo.skeleton import load_skeleton
 
 

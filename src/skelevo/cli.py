@@ -8,7 +8,6 @@ without that (result.json is still written), 2 for bad input (one line, no trace
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import sys
@@ -192,18 +191,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Returns the Wilson score 95 % interval of a proportion k / n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.results import check_writable_file, write_json
+    from skelevo.evolution import PER_SKELETON
+    from skelevo.results import check_writable_file, skeleton_record, wilson_interval, write_json
 
     config = _config(args)
     out = Path(args.out)
@@ -216,19 +206,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for start in range(0, len(genomes), 100):
             batch = genomes[start : start + 100]
             fit = evaluator(batch)
-            for j, g in enumerate(batch):
-                samples.append(
-                    {
-                        "kind": "zero" if start + j == 0 else "random",
-                        "forces_Ns": g,
-                        "fitness": fit.psi[j],
-                        "standing": fit.standing[j],
-                        "outcome": fit.reason(j),
-                        "peak_com_height_m": fit.peak_com[j],
-                        "peak_foot_lift_m": fit.peak_foot_lift[j],
-                        "total_impulse_body_weight_s": fit.impulse_bw[j],
-                    }
-                )
+            metrics = {k: getattr(fit, k) for k in PER_SKELETON}
+            reasons = [fit.reason(j) for j in range(len(batch))]
+            for j in range(len(batch)):
+                kind = "zero" if start + j == 0 else "random"
+                samples.append({"kind": kind, **skeleton_record(metrics, reasons, batch, j)})
     random_standing = sum(bool(s["standing"]) for s in samples[1:])
     lo, hi = wilson_interval(random_standing, args.random)
     summary = {

@@ -14,9 +14,11 @@ from skelevo.fitness import Fitness, Goal, make_goal, score
 from skelevo.simulation import Outcome, Scene, Simulator, make_scene
 
 
-def evaluate(simulator: Simulator, goal: Goal, genomes: np.ndarray) -> tuple[Fitness, Outcome]:
+def evaluate(
+    simulator: Simulator, goal: Goal, genomes: np.ndarray, keep_trajectory: bool = False
+) -> tuple[Fitness, Outcome]:
     """Returns the fitness and raw outcome of each genome (n x n_active impulses, N·s)."""
-    outcome = simulator.run(genomes)
+    outcome = simulator.run(genomes, keep_trajectory=keep_trajectory)
     return score(simulator.scene, goal, genomes, outcome), outcome
 
 

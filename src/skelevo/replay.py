@@ -16,8 +16,7 @@ import numpy as np
 
 from skelevo.config import load_config
 from skelevo.errors import ConfigError
-from skelevo.evaluator import Evaluator
-from skelevo.fitness import score
+from skelevo.evaluator import Evaluator, evaluate
 
 
 @dataclass(frozen=True)
@@ -76,8 +75,7 @@ def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = N
         if forces.shape[1] != scene.plan.size:
             n, size = forces.shape[1], scene.plan.size
             raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
-        outcome = evaluator.simulator.run(forces, keep_trajectory=True)
-        fitness = score(scene, evaluator.goal, forces, outcome)
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
     nq = scene.model.nq
     rise = outcome.trajectory[0][:, 1 : 1 + nq]
     return Motion(

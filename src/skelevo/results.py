@@ -87,6 +87,20 @@ def _one_based(indices: list[int]) -> list[int]:
     return [i + 1 for i in indices]
 
 
+def skeleton_record(metrics: dict[str, np.ndarray], reasons: list[str], forces: np.ndarray, i: int) -> dict:
+    """Returns what the files say about skeleton i. metrics: PER_SKELETON name -> (n,)."""
+    return {
+        "fitness": metrics["psi"][i],
+        "standing": metrics["standing"][i],
+        "outcome": reasons[i],
+        "settled": metrics["settled"][i],
+        "peak_com_height_m": metrics["peak_com"][i],
+        "peak_foot_lift_m": metrics["peak_foot_lift"][i],
+        "total_impulse_body_weight_s": metrics["impulse_bw"][i],
+        "forces_Ns": forces[i],
+    }
+
+
 def iteration_record(row: Iteration) -> dict:
     """Returns one history entry of result.json (skeleton indices 1-based, as in the paper)."""
     return {
@@ -97,20 +111,20 @@ def iteration_record(row: Iteration) -> dict:
         "fitness": row.fitness,
         "standing": row.standing,
         "skeletons": [
-            {
-                "index": i + 1,
-                "fitness": row.fitness[i],
-                "standing": row.standing[i],
-                "outcome": row.reasons[i],
-                "settled": row.skeletons["settled"][i],
-                "peak_com_height_m": row.skeletons["peak_com"][i],
-                "peak_foot_lift_m": row.skeletons["peak_foot_lift"][i],
-                "total_impulse_body_weight_s": row.skeletons["impulse_bw"][i],
-                "forces_Ns": row.forces[i],
-            }
+            {"index": i + 1, **skeleton_record(row.skeletons, row.reasons, row.forces, i)}
             for i in range(len(row.fitness))
         ],
     }
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Returns the Wilson score 95 % interval of a proportion k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, extra: dict) -> dict:
