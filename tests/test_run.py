@@ -62,6 +62,14 @@ def test_the_same_seed_and_config_give_the_same_result(short_run, tmp_path):
     assert again == result
 
 
+def test_one_thread_gives_the_same_result_as_two(short_run, tmp_path):
+    _, result, out = short_run
+    status = main(["run", "--out", str(tmp_path / "one"), "--threads", "1", "--seed", "3", "--max-iterations", "2"])
+    single = json.loads((tmp_path / "one" / "result.json").read_text())
+    assert status in (0, 1)
+    assert single["history"] == result["history"] and single["best"] == result["best"]
+
+
 def test_the_run_directory_replays_the_best_motion_exactly(short_run):
     _, result, out = short_run
     motion = replay(out)
