@@ -175,8 +175,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             "machine": _machine(),
             "replay": {
                 "config": "config.toml",
+                "skeleton": "skeleton.toml",
                 "seated_state": "seated_state.npy",
-                "note": "the best motion is the simulation of best.forces_Ns from seated_state with config.toml",
+                "note": "any skeleton's motion is the simulation of its forces_Ns from seated_state with "
+                "config.toml and skeleton.toml: `skelevo replay RUN_DIR --out motion.npz`",
             },
         },
     )
