@@ -51,15 +51,11 @@ class _Section(BaseModel):
 
 
 class Box(_Section):
-    """An axis-aligned box, metres, relative to the skeleton's own reference point.
-
-    x and y are relative to the centre of the feet in the seated start pose; z is the
-    height above the floor. For the 2D box B1, z is not used.
-    """
+    """A floor footprint, metres, relative to the centre of the feet in the seated start
+    pose: x forward, y to the left. Its height band, if any, is set separately."""
 
     x: Interval
     y: Interval
-    z: Interval = (0.0, 0.0)
 
     @model_validator(mode="after")
     def _ordered(self) -> Box:
@@ -67,8 +63,6 @@ class Box(_Section):
             lo, hi = getattr(self, axis)
             if not lo < hi:
                 raise ValueError(f"{axis} must be [min, max] with min < max, got [{lo}, {hi}]")
-        if self.z[0] > self.z[1]:
-            raise ValueError(f"z must be [min, max] with min <= max, got [{self.z[0]}, {self.z[1]}]")
         return self
 
 
@@ -146,16 +140,29 @@ class FitnessConfig(_Section):
 
     feet_box: Box = Box(x=(-0.50, 0.30), y=(-0.25, 0.25))
     """B1, the area on the floor for the feet, m."""
-    hips_box: Box = Box(x=(-0.55, 0.25), y=(-0.15, 0.15), z=(0.85, 1.00))
-    """B2, the volume for the hip centroid, m."""
-    head_box: Box = Box(x=(-0.60, 0.35), y=(-0.20, 0.20), z=(1.55, 1.80))
-    """B3, the volume for the head centroid, m."""
+    hips_box: Box = Box(x=(-0.55, 0.25), y=(-0.15, 0.15))
+    """B2's footprint, the volume for the hip centroid, m."""
+    hips_height: Interval = (0.909, 1.07)
+    """B2's height band, in multiples of the body's standing hip height (its leg length:
+    0.935 m for the default body, so 0.85-1.00 m)."""
+    head_box: Box = Box(x=(-0.60, 0.35), y=(-0.20, 0.20))
+    """B3's footprint, the volume for the head centroid, m."""
+    head_height: Interval = (0.886, 1.029)
+    """B3's height band, in multiples of stature (1.75 m for the default body: 1.55-1.80 m)."""
     ground_tolerance: PositiveFloat = 0.02
     """A sole point this close to the floor counts as on it, m."""
     max_foot_lift: PositiveFloat = 0.10
     """Neither foot may leave the floor by more than this during the motion, m."""
     max_com_rise: PositiveFloat = 0.05
     """The centre of mass may never go more than this above its final standing height, m."""
+    @model_validator(mode="after")
+    def _bands_ordered(self) -> FitnessConfig:
+        for key in ("hips_height", "head_height"):
+            lo, hi = getattr(self, key)
+            if not 0 < lo < hi:
+                raise ValueError(f"{key} must be [min, max] with 0 < min < max, got [{lo}, {hi}]")
+        return self
+
     violation_weight: PositiveFloat = 1.0
     """Fitness added per metre of violation of the two limits above."""
     unsettled_penalty: NonNegativeFloat = 1.0

@@ -21,8 +21,9 @@ stands:
   ``physics.static_time`` before ``physics.max_time``. A diverged simulation gets
   Psi = inf.
 
-Box coordinates are relative to the centre of the feet in the seated start state
-(x, y) and to the floor (z).
+Box footprints are relative to the centre of the feet in the seated start state (x, y);
+the height bands of B2 and B3 are placed from the body's own dimensions: multiples of its
+standing hip height (leg length) and of its stature.
 """
 
 from __future__ import annotations
@@ -72,11 +73,12 @@ def make_goal(scene: Scene) -> Goal:
     soles = data.sensordata[scene.built.sensors.soles].reshape(-1, 3)
     origin = soles[:, :2].mean(axis=0)
     tol = cfg.ground_tolerance
+    leg, stature = scene.built.standing_hip_height, scene.built.skeleton.stature
     return Goal(
         origin=origin,
         feet=_bounds(cfg.feet_box, origin, (-tol, tol)),
-        hips=_bounds(cfg.hips_box, origin, cfg.hips_box.z),
-        head=_bounds(cfg.head_box, origin, cfg.head_box.z),
+        hips=_bounds(cfg.hips_box, origin, (cfg.hips_height[0] * leg, cfg.hips_height[1] * leg)),
+        head=_bounds(cfg.head_box, origin, (cfg.head_height[0] * stature, cfg.head_height[1] * stature)),
     )
 
 

@@ -48,6 +48,7 @@ class BuiltModel:
     actuator_of_qpos: np.ndarray  # (nu,) qpos address driven by each actuator
     sensors: SensorLayout
     standing_com_height: float  # metres, in the standing reference pose
+    standing_hip_height: float  # metres, mean height of the hip joint centres when standing
 
 
 def _quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -190,6 +191,7 @@ def build_model(skeleton: Skeleton, physics: PhysicsConfig, tone: ToneConfig) ->
         actuator_of_qpos=actuator_of_qpos,
         sensors=sensors,
         standing_com_height=float(data.subtree_com[model.body(skeleton.bones[0].name).id, 2]),
+        standing_hip_height=float(data.sensordata[sensors.hips].reshape(-1, 3)[:, 2].mean()),
     )
     return built
 
