@@ -32,11 +32,19 @@ class Iteration:
     best: int
     cloned: list[int]
     elite: list[int]
-    fitness: np.ndarray  # (eta,) Psi
-    standing: np.ndarray  # (eta,) bool
     skeletons: dict[str, np.ndarray]  # PER_SKELETON name -> (eta,)
     reasons: list[str]
     forces: np.ndarray  # (eta x n_active) N·s, the genomes evaluated at this iteration
+
+    @property
+    def fitness(self) -> np.ndarray:
+        """Returns Psi of every skeleton, (eta,)."""
+        return self.skeletons["psi"]
+
+    @property
+    def standing(self) -> np.ndarray:
+        """Returns whether each skeleton stands, (eta,) bool."""
+        return self.skeletons["standing"]
 
 
 @dataclass
@@ -85,8 +93,6 @@ def evolve(
             best=best,
             cloned=[int(i) for i in replaced],
             elite=[i for i in range(eta) if i != best and i not in set(replaced.tolist())],
-            fitness=fitness.copy(),
-            standing=standing.copy(),
             skeletons={k: v.copy() for k, v in metrics.items()},
             reasons=list(reasons),
             forces=population.copy(),
