@@ -16,16 +16,9 @@ import time
 
 import numpy as np
 
-from skelevo.config import load_config, parse_config
+from skelevo.config import load_config, with_overrides
 from skelevo.evaluator import Evaluator
 from skelevo.results import wilson_interval
-
-
-def _merge(base: dict, override: dict) -> dict:
-    out = dict(base)
-    for key, value in override.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
 
 
 def main() -> None:
@@ -33,7 +26,7 @@ def main() -> None:
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 200
     seed = int(sys.argv[3]) if len(sys.argv) > 3 else 123
     for name, override in variants.items():
-        config = parse_config(_merge(load_config().model_dump(), override), name)
+        config = with_overrides(load_config(), override, name)
         started = time.perf_counter()
         with Evaluator(config) as evaluator:
             genomes = evaluator.plan.sample(np.random.default_rng(seed), n)

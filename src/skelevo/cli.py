@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from skelevo import __version__
-from skelevo.config import Config, default_config_text, load_config, parse_config
+from skelevo.config import Config, default_config_text, load_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.skeleton import skeleton_text
 
@@ -72,18 +72,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _config(args: argparse.Namespace) -> Config:
-    config = load_config(args.config)
-    overrides = {
-        "seed": getattr(args, "seed", None),
-        "threads": getattr(args, "threads", None),
-    }
-    data = config.model_dump()
-    for key, value in overrides.items():
-        if value is not None:
-            data[key] = value
+    overrides: dict = {key: getattr(args, key) for key in ("seed", "threads") if getattr(args, key, None) is not None}
     if getattr(args, "max_iterations", None) is not None:
-        data["evolution"]["max_iterations"] = args.max_iterations
-    return parse_config(data, "command line")
+        overrides["evolution"] = {"max_iterations": args.max_iterations}
+    return with_overrides(load_config(args.config), overrides, "command line")
 
 
 def _evaluator(args: argparse.Namespace, config: Config):

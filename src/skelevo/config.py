@@ -155,6 +155,7 @@ class FitnessConfig(_Section):
     """Neither foot may leave the floor by more than this during the motion, m."""
     max_com_rise: PositiveFloat = 0.05
     """The centre of mass may never go more than this above its final standing height, m."""
+
     @model_validator(mode="after")
     def _bands_ordered(self) -> FitnessConfig:
         for key in ("hips_height", "head_height"):
@@ -338,9 +339,18 @@ def load_config(path: str | Path | None = None) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-    if path is not None:  # keys the file does not set keep the default experiment's values
-        data = _merge(load_config(None).model_dump(), data)
-    return parse_config(data, source, text)
+    if path is None:
+        return parse_config(data, source, text)
+    return with_overrides(load_config(None), data, source, text)  # unset keys keep the default's
+
+
+def with_overrides(config: Config, overrides: dict, source: str, text: str = "") -> Config:
+    """Returns ``config`` with the keys of a partial config document replaced, validated.
+
+    overrides: nested like the TOML file ({"forces": {"chi": 10}}). Raises ConfigError
+    naming ``source``.
+    """
+    return parse_config(_merge(config.model_dump(), overrides), source, text)
 
 
 def _merge(base: dict, override: dict) -> dict:

@@ -11,6 +11,7 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.fitness import Fitness, Goal, make_goal, score
+from skelevo.impulses import ImpulsePlan
 from skelevo.simulation import Outcome, Scene, Simulator, make_scene
 
 
@@ -31,7 +32,8 @@ class Evaluator:
         self.simulator = Simulator(self.scene, threads=config.threads if threads is None else threads)
 
     @property
-    def plan(self):
+    def plan(self) -> ImpulsePlan:
+        """Returns the active bones, their feasible intervals and the burst's steps."""
         return self.scene.plan
 
     def __call__(self, genomes: np.ndarray) -> Fitness:
