@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skelevo.config import load_config
+from skelevo.config import Config, load_config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 
@@ -46,6 +46,15 @@ def load_result(run_dir: Path) -> dict:
         raise ConfigError(f"{path}: cannot read ({exc})") from None
 
 
+def run_config(run_dir: Path) -> Config:
+    """Returns the config a run used, with the skeleton file stored beside it (the
+    skeleton as it was when the run was made)."""
+    config = load_config(Path(run_dir) / "config.toml")
+    if (Path(run_dir) / "skeleton.toml").is_file():
+        config = config.model_copy(update={"skeleton": str(Path(run_dir) / "skeleton.toml")})
+    return config
+
+
 def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
     """Returns the motion of one skeleton (1-based; default the best) at an iteration
     (1-based; default the last) of a finished run."""
@@ -60,9 +69,7 @@ def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = N
     if not 1 <= index <= len(row["skeletons"]):
         raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
     record = row["skeletons"][index - 1]
-    config = load_config(run_dir / "config.toml")
-    if (run_dir / "skeleton.toml").is_file():  # the skeleton as it was when the run was made
-        config = config.model_copy(update={"skeleton": str(run_dir / "skeleton.toml")})
+    config = run_config(run_dir)
     try:
         stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
     except (OSError, ValueError) as exc:

@@ -1,0 +1,68 @@
+"""Exports: a skeleton's whole motion (lying, seated, rising, standing) as animation files.
+
+``export_motion(run_dir)`` replays the best skeleton of a finished run (or any one, at
+any iteration), takes its bone transforms at a fixed frame rate through
+``mj_kinematics`` (``pose_track``), and writes ``best.bvh`` and ``best.glb`` into the
+run directory. Both are Y-up, in metres, the character facing +Z.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from skelevo.errors import ConfigError
+from skelevo.export.bvh import bvh_text
+from skelevo.export.gltf import glb_bytes
+from skelevo.export.pose_track import PoseTrack, pose_track, sample
+from skelevo.model import build_model
+from skelevo.replay import replay, run_config
+from skelevo.results import write_atomic
+from skelevo.skeleton import load_skeleton
+
+FRAME_RATES = (30, 60)  # frames per second the exports offer
+
+
+@dataclass(frozen=True)
+class Export:
+    """What an export wrote: file paths and sizes (bytes), frames, fps, seconds taken."""
+
+    files: dict[str, int]
+    frames: int
+    fps: int
+    standing: bool
+    seconds: float
+
+
+def motion_track(run_dir: Path, skeleton: int | None = None, iteration: int | None = None, fps: int = 30):
+    """Returns (pose track, skeleton, motion) of one skeleton (1-based; default the
+    best) at an iteration (1-based; default the last) of a finished run."""
+    if fps not in FRAME_RATES:
+        raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
+    motion = replay(run_dir, skeleton, iteration)
+    config = run_config(run_dir)
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    return pose_track(built, sample(motion, fps), fps), built.skeleton, motion
+
+
+def export_motion(
+    run_dir: Path, skeleton: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
+) -> Export:
+    """Writes <name>.bvh and <name>.glb of one skeleton's motion into run_dir."""
+    started = time.perf_counter()
+    run_dir = Path(run_dir)
+    track, bones, motion = motion_track(run_dir, skeleton, iteration, fps)
+    files = {run_dir / f"{name}.bvh": bvh_text(track, bones).encode(), run_dir / f"{name}.glb": glb_bytes(track, bones)}
+    for path, data in files.items():
+        write_atomic(path, data)
+    return Export(
+        files={str(path): len(data) for path, data in files.items()},
+        frames=track.frames,
+        fps=fps,
+        standing=motion.standing,
+        seconds=time.perf_counter() - started,
+    )
+
+
+__all__ = ["Export", "PoseTrack", "export_motion", "motion_track"]
