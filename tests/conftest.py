@@ -1,3 +1,5 @@
+import os
+
 import pytest
 
 from skelevo.config import load_config
@@ -14,3 +16,14 @@ def config():
 def evaluator(config):
     with Evaluator(config, threads=2) as ev:
         yield ev
+
+
+def require_tool(name: str, available: bool, how: str) -> None:
+    """Skips the calling test when an external tool is missing, saying how to get it;
+    with SKELEVO_REQUIRE_TOOLS=1 (set by .ci/run, which installs them) it fails instead."""
+    if available:
+        return
+    message = f"{name} is not installed ({how})"
+    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"SKELEVO_REQUIRE_TOOLS=1 but {message}")
+    pytest.skip(message)

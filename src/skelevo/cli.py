@@ -1,4 +1,4 @@
-"""Command line: ``skelevo run``, ``skelevo config``, ``skelevo evaluate``.
+"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``export``.
 
 Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
 without that (result.json is still written), 2 for bad input (one line, no traceback),
@@ -68,6 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     rp.add_argument("--fps", type=float, default=60.0)
     rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
+
+    ex = sub.add_parser("export", help="write a skeleton's whole motion as best.bvh and best.glb in the run directory")
+    ex.add_argument("run_dir")
+    ex.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    ex.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    ex.add_argument("--fps", type=int, choices=(30, 60), default=30)
     return parser
 
 
@@ -175,6 +181,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         },
     )
     write_json(out / "result.json", record)
+    _export_after_run(out)
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
     print(
@@ -249,13 +256,35 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export_after_run(out: Path) -> None:
+    """Writes best.bvh and best.glb; a failure costs the run nothing but one line on stderr."""
+    from skelevo.export import export_motion
+
+    try:
+        export_motion(out)
+    except Exception as exc:  # the run's results are written; the export is a convenience
+        print(f"skelevo: warning: export of the best motion failed ({type(exc).__name__}: {exc})", file=sys.stderr)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from skelevo.export import export_motion
+
+    done = export_motion(Path(args.run_dir), args.skeleton, args.iteration, args.fps)
+    sizes = ", ".join(f"{path} ({size / 1024:.0f} KiB)" for path, size in done.files.items())
+    print(
+        f"skelevo: {done.frames} frames at {done.fps} fps, {'standing' if done.standing else 'not standing'} "
+        f"at the end, {done.seconds:.1f} s; wrote {sizes}"
+    )
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
-        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay}
+        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay, "export": cmd_export}
         return commands[args.command](args)
     except ConfigError as exc:
         print(f"skelevo: error: {exc}", file=sys.stderr)
