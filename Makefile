@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test install clean
+.PHONY: run test install clean blender tools
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,5 +21,24 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
+# External readers the export tests check the files with (.ci/run installs both; without
+# them those tests skip): Blender as a Python module, which needs Python 3.11 and brings
+# numpy 1.26, in a venv of its own; the Khronos glTF validator from npm.
+PYTHON311 ?= python3.11
+BPY_VERSION := 5.0.1
+BLENDER_STAMP := .venv-blender/.installed
+
+$(BLENDER_STAMP):
+	$(PYTHON311) -m venv .venv-blender
+	.venv-blender/bin/pip install --quiet --disable-pip-version-check bpy==$(BPY_VERSION)
+	touch $(BLENDER_STAMP)
+
+blender: $(BLENDER_STAMP)
+
+tools/node_modules/.package-lock.json: tools/package.json tools/package-lock.json
+	npm ci --prefix tools --no-audit --no-fund
+
+tools: tools/node_modules/.package-lock.json
+
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) .venv-blender tools/node_modules build src/*.egg-info .pytest_cache
