@@ -27,9 +27,7 @@ def _last_frame(armature) -> dict:
     last = keys[-1]
     scene.frame_set(int(last), subframe=last - int(last))
     world = armature.matrix_world
-    bones = {
-        b.name: {"head": list(world @ b.head), "tail": list(world @ b.tail)} for b in armature.pose.bones
-    }
+    bones = {b.name: {"head": list(world @ b.head), "tail": list(world @ b.tail)} for b in armature.pose.bones}
     lowest = None
     graph = bpy.context.evaluated_depsgraph_get()
     for obj in scene.objects:

@@ -5,6 +5,7 @@ import json
 import shutil
 import struct
 import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
@@ -37,11 +38,11 @@ def run_dir(tmp_path_factory):
     return out
 
 
-@pytest.fixture(scope="module")
-def simulated(run_dir):
-    """Returns MuJoCo's world position of every bone at every exported frame, converted
-    to Y-up (frames x bones x 3, m), and whether the motion ends standing."""
-    motion = replay(run_dir)
+def simulated_positions(run_dir: Path, skeleton: int | None = None) -> tuple[np.ndarray, bool]:
+    """Returns MuJoCo's world position of every bone at every exported frame of one
+    skeleton (default the best), converted to Y-up (frames x bones x 3, m), and whether
+    its motion ends standing."""
+    motion = replay(run_dir, skeleton)
     config = load_config(run_dir / "config.toml")
     built = build_model(load_skeleton(run_dir / "skeleton.toml"), config.physics, config.tone)
     data = mujoco.MjData(built.model)
@@ -51,6 +52,28 @@ def simulated(run_dir):
         mujoco.mj_kinematics(built.model, data)
         positions.append(data.xpos[built.body_ids] @ TO_Y_UP.T)
     return np.array(positions), motion.standing
+
+
+@pytest.fixture(scope="module")
+def simulated(run_dir):
+    return simulated_positions(run_dir)
+
+
+@pytest.fixture(scope="module")
+def pair_run(tmp_path_factory):
+    """A run of two skeletons for one iteration whose export cannot write best.glb (a
+    directory is in the way). Returns (run directory, exit status, stderr)."""
+    root = tmp_path_factory.mktemp("pair")
+    config = root / "pair.toml"
+    config.write_text("[evolution]\npopulation = 2\nmax_iterations = 1\n")
+    (root / "run" / "best.glb").mkdir(parents=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "skelevo.cli", "run", "--config", str(config), "--out", str(root / "run"), "--force"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    return root / "run", done.returncode, done.stderr
 
 
 def _rotation(axis: str, degrees: np.ndarray) -> np.ndarray:
@@ -131,17 +154,20 @@ def accessor(gltf: dict, binary: bytes, index: int) -> np.ndarray:
     return np.frombuffer(binary, dtype=dtype, count=acc["count"] * width, offset=offset).reshape(-1, width)
 
 
-def glb_joint_positions(gltf: dict, binary: bytes) -> tuple[np.ndarray, np.ndarray]:
-    """Returns the animation's key times and the world position of every skin joint at
-    each (frames x joints x 3), composing node TRS down the tree with animated values."""
-    nodes = gltf["nodes"]
+def glb_joint_positions(gltf: dict, binary: bytes, skin: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Returns a skin's key times and the world position of each of its joints at each
+    (frames x joints x 3), composing node TRS down the tree with the animated values."""
+    nodes, joints = gltf["nodes"], gltf["skins"][skin]["joints"]
     (animation,) = gltf["animations"]
-    times = accessor(gltf, binary, animation["samplers"][0]["input"])[:, 0]
+    inputs = {c["target"]["node"]: animation["samplers"][c["sampler"]]["input"] for c in animation["channels"]}
+    times = accessor(gltf, binary, inputs[joints[0]])[:, 0]
     frames = len(times)
     translation = {n: np.tile(node.get("translation", [0, 0, 0]), (frames, 1)) for n, node in enumerate(nodes)}
     rotation = {n: np.tile(node.get("rotation", [0, 0, 0, 1]), (frames, 1)) for n, node in enumerate(nodes)}
     for channel in animation["channels"]:
         sampler = animation["samplers"][channel["sampler"]]
+        if channel["target"]["node"] not in joints:
+            continue
         assert sampler["interpolation"] == "LINEAR"
         assert np.array_equal(accessor(gltf, binary, sampler["input"])[:, 0], times)
         target = {"translation": translation, "rotation": rotation}[channel["target"]["path"]]
@@ -159,8 +185,21 @@ def glb_joint_positions(gltf: dict, binary: bytes) -> tuple[np.ndarray, np.ndarr
                 world[n] = (local_r, translation[n].astype(float))
         return world[n]
 
-    joints = gltf["skins"][0]["joints"]
     return times, np.stack([world_of(j)[1] for j in joints], axis=1)
+
+
+def validate(path: Path) -> dict:
+    """Returns the Khronos glTF validator's issues for a file (skips or fails without it)."""
+    node = shutil.which("node")
+    require_tool("gltf-validator", node is not None and VALIDATOR.is_dir(), "make tools (npm ci --prefix tools)")
+    done = subprocess.run(
+        [node, str(ROOT / "tools" / "validate-gltf.mjs"), str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    return json.loads(done.stdout)["issues"]
 
 
 def test_every_euler_order_recomposes_the_rotation_it_decomposed():
@@ -169,8 +208,8 @@ def test_every_euler_order_recomposes_the_rotation_it_decomposed():
     matrices = quat_to_matrix(quats / np.linalg.norm(quats, axis=1, keepdims=True))
     for order in ORDERS:
         angles = np.degrees(euler_angles(matrices, order))
-        axes = ["XYZ"[a] for a in order]
-        recomposed = _rotation(axes[0], angles[:, 0]) @ _rotation(axes[1], angles[:, 1]) @ _rotation(axes[2], angles[:, 2])
+        first, middle, last = (_rotation("XYZ"[axis], angles[:, k]) for k, axis in enumerate(order))
+        recomposed = first @ middle @ last
         assert np.abs(recomposed - matrices).max() < 1e-9, order
 
 
@@ -215,13 +254,7 @@ def test_the_glb_inverse_bind_matrices_undo_the_rest_pose(run_dir):
 
 
 def test_the_khronos_validator_finds_no_error_in_the_glb(run_dir):
-    node = shutil.which("node")
-    require_tool("gltf-validator", node is not None and VALIDATOR.is_dir(), "make tools (npm ci --prefix tools)")
-    done = subprocess.run(
-        [node, str(ROOT / "tools" / "validate-gltf.mjs"), str(run_dir / "best.glb")],
-        capture_output=True, text=True, timeout=60, check=True,
-    )
-    issues = json.loads(done.stdout)["issues"]
+    issues = validate(run_dir / "best.glb")
     assert issues["numErrors"] == 0, issues["messages"]
 
 
@@ -231,7 +264,9 @@ def test_blender_imports_both_files_with_the_20_bones_and_the_last_frame_standin
     bvh, glb = str(run_dir / "best.bvh"), str(run_dir / "best.glb")
     done = subprocess.run(
         [str(BLENDER_PYTHON), str(ROOT / "tests" / "blender_import.py"), bvh, glb],
-        capture_output=True, text=True, timeout=180,
+        capture_output=True,
+        text=True,
+        timeout=180,
     )
     lines = [line for line in done.stdout.splitlines() if line.startswith("BLENDER-REPORT ")]
     assert done.returncode == 0 and lines, done.stderr[-2000:]
@@ -249,19 +284,26 @@ def test_blender_imports_both_files_with_the_20_bones_and_the_last_frame_standin
     assert abs(report[glb]["lowest_mesh_z"]) < 0.03  # the skinned soles on the floor
 
 
-def test_an_export_failure_at_the_end_of_a_run_keeps_the_run_and_says_so_in_one_line(tmp_path, capsys):
-    config = tmp_path / "small.toml"
-    config.write_text("[evolution]\npopulation = 2\nmax_iterations = 1\n")
-    (tmp_path / "run").mkdir()
-    (tmp_path / "run" / "best.glb").mkdir()  # a directory where the export must write a file
-    status = main(["run", "--config", str(config), "--out", str(tmp_path / "run"), "--force", "--threads", "1"])
-    err = capsys.readouterr().err
-    assert status in (0, 1) and (tmp_path / "run" / "result.json").is_file()
+def test_an_export_failure_at_the_end_of_a_run_keeps_the_run_and_says_so_in_one_line(pair_run):
+    out, status, err = pair_run
+    assert status in (0, 1) and (out / "result.json").is_file()
     assert err.count("\n") == 1 and "export" in err and "Traceback" not in err
+
+
+def test_the_population_glb_moves_every_skeleton_as_simulated_side_by_side(pair_run):
+    out = pair_run[0]
+    assert main(["export", str(out), "--population"]) == 0
+    gltf, binary = read_glb(out / "population-1.glb")
+    assert len(gltf["skins"]) == 2
+    for skin in range(2):
+        positions, _ = simulated_positions(out, skin + 1)
+        _, glb_positions = glb_joint_positions(gltf, binary, skin)
+        left_to_right = np.array([(skin - 0.5) * 1.0, 0.0, 0.0])  # 1 m apart, skeleton 1 at -X
+        assert np.abs(glb_positions - left_to_right - positions).max() < 0.01
+    assert validate(out / "population-1.glb")["numErrors"] == 0
 
 
 def test_export_of_a_directory_that_is_not_a_run_is_one_line_and_exit_two(tmp_path, capsys):
     status = main(["export", str(tmp_path)])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "result.json" in err
-

@@ -74,6 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
     ex.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     ex.add_argument("--fps", type=int, choices=(30, 60), default=30)
+    ex.add_argument(
+        "--population", action="store_true", help="instead: every skeleton of the iteration, side by side, as one .glb"
+    )
     return parser
 
 
@@ -267,12 +270,17 @@ def _export_after_run(out: Path) -> None:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from skelevo.export import export_motion
+    from skelevo.export import export_motion, export_population
 
-    done = export_motion(Path(args.run_dir), args.skeleton, args.iteration, args.fps)
+    if args.population and args.skeleton is not None:
+        raise ConfigError("--population exports every skeleton; leave out --skeleton")
+    if args.population:
+        done = export_population(Path(args.run_dir), args.iteration, args.fps)
+    else:
+        done = export_motion(Path(args.run_dir), args.skeleton, args.iteration, args.fps)
     sizes = ", ".join(f"{path} ({size / 1024:.0f} KiB)" for path, size in done.files.items())
     print(
-        f"skelevo: {done.frames} frames at {done.fps} fps, {'standing' if done.standing else 'not standing'} "
+        f"skelevo: {done.frames} frames at {done.fps} fps, {'standing' if done.standing else 'not all standing'} "
         f"at the end, {done.seconds:.1f} s; wrote {sizes}"
     )
     return EXIT_OK

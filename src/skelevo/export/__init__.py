@@ -4,6 +4,7 @@
 any iteration), takes its bone transforms at a fixed frame rate through
 ``mj_kinematics`` (``pose_track``), and writes ``best.bvh`` and ``best.glb`` into the
 run directory. Both are Y-up, in metres, the character facing +Z.
+``export_population(run_dir)`` writes a whole iteration side by side as one .glb.
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ from pathlib import Path
 
 from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
-from skelevo.export.gltf import glb_bytes
+from skelevo.export.gltf import Actor, glb_bytes
 from skelevo.export.pose_track import PoseTrack, pose_track, sample
 from skelevo.model import build_model
-from skelevo.replay import replay, run_config
+from skelevo.replay import load_result, replay, run_config
 from skelevo.results import write_atomic
 from skelevo.skeleton import load_skeleton
 
@@ -53,7 +54,10 @@ def export_motion(
     started = time.perf_counter()
     run_dir = Path(run_dir)
     track, bones, motion = motion_track(run_dir, skeleton, iteration, fps)
-    files = {run_dir / f"{name}.bvh": bvh_text(track, bones).encode(), run_dir / f"{name}.glb": glb_bytes(track, bones)}
+    files = {
+        run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
+        run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),
+    }
     for path, data in files.items():
         write_atomic(path, data)
     return Export(
@@ -65,4 +69,27 @@ def export_motion(
     )
 
 
-__all__ = ["Export", "PoseTrack", "export_motion", "motion_track"]
+def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30, spacing: float = 1.0) -> Export:
+    """Writes population-<iteration>.glb: every skeleton of an iteration (default the
+    last) side by side, skeleton 1 on the left seen from the front, spacing metres apart
+    along X, all in one animation."""
+    started = time.perf_counter()
+    run_dir = Path(run_dir)
+    history = load_result(run_dir)["history"]
+    iteration = len(history) if iteration is None else iteration
+    n = len(history[-1]["skeletons"])
+    actors, frames, standing = [], 0, True
+    for index in range(1, n + 1):
+        track, bones, motion = motion_track(run_dir, index, iteration, fps)
+        x = (index - 1 - (n - 1) / 2) * spacing  # the character's left, the viewer's right, is +X
+        actors.append(Actor(track, bones, prefix=f"{index}:", shift=(x, 0.0, 0.0)))
+        frames, standing = max(frames, track.frames), standing and motion.standing
+    path = run_dir / f"population-{iteration}.glb"
+    data = glb_bytes(actors, animation=f"iteration {iteration}")
+    write_atomic(path, data)
+    return Export(
+        files={str(path): len(data)}, frames=frames, fps=fps, standing=standing, seconds=time.perf_counter() - started
+    )
+
+
+__all__ = ["Export", "PoseTrack", "export_motion", "export_population", "motion_track"]

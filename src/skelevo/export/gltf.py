@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -135,68 +136,96 @@ def rest_positions(track: PoseTrack) -> np.ndarray:
     return rest
 
 
-def glb_bytes(track: PoseTrack, skeleton: Skeleton) -> bytes:
-    """Returns the .glb file of a pose track of this skeleton."""
-    rest = rest_positions(track)
-    buffer = _Buffer()
+@dataclass(frozen=True)
+class Actor:
+    """One animated skeleton of a glTF scene: its pose track, its bones, a prefix for its
+    node names (to tell several apart) and where it stands (Y-up shift, metres)."""
+
+    track: PoseTrack
+    skeleton: Skeleton
+    prefix: str = ""
+    shift: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _skinned_mesh(actor: Actor, buffer: _Buffer) -> dict:
+    """Returns the mesh primitive of an actor's geometry in its bind pose, every vertex
+    bound to its bone with weight 1."""
+    track = actor.track
+    rest = rest_positions(track) + actor.shift
     parts = []
     for b, name in enumerate(track.names):
-        for geom in skeleton.bone(name).geoms:
+        for geom in actor.skeleton.bone(name).geoms:
             vertices, normals, triangles = geom_mesh(geom)
             parts.append((vertices @ TO_Y_UP.T + rest[b], normals @ TO_Y_UP.T, triangles, b))
-    counts = np.cumsum([0] + [len(p[0]) for p in parts])
+    starts = np.cumsum([0] + [len(p[0]) for p in parts])
     vertices = np.vstack([p[0] for p in parts])
-    normals = np.vstack([p[1] for p in parts])
-    indices = np.concatenate([p[2].ravel() + start for p, start in zip(parts, counts, strict=False)])
+    indices = np.concatenate([p[2].ravel() + start for p, start in zip(parts, starts, strict=False)])
     joints = np.zeros((len(vertices), 4), dtype=np.uint8)
-    joints[:, 0] = np.repeat([p[3] for p in parts], np.diff(counts))
+    joints[:, 0] = np.repeat([p[3] for p in parts], np.diff(starts))
     weights = np.zeros((len(vertices), 4))
     weights[:, 0] = 1.0
-    n_bones = len(track.names)
     attributes = {
         "POSITION": buffer.add(vertices, FLOAT, ARRAY_BUFFER, bounds=True),
-        "NORMAL": buffer.add(normals, FLOAT, ARRAY_BUFFER),
+        "NORMAL": buffer.add(np.vstack([p[1] for p in parts]), FLOAT, ARRAY_BUFFER),
         "JOINTS_0": buffer.add(joints, UNSIGNED_BYTE, ARRAY_BUFFER),
         "WEIGHTS_0": buffer.add(weights, FLOAT, ARRAY_BUFFER),
     }
     index_type = UNSIGNED_SHORT if len(vertices) < 65535 else UNSIGNED_INT
-    index_accessor = buffer.add(indices[:, None], index_type, ELEMENT_ARRAY_BUFFER)
-    inverse_bind = np.tile(np.eye(4), (n_bones, 1, 1))
-    inverse_bind[:, :3, 3] = -rest
-    ibm_accessor = buffer.add(inverse_bind.transpose(0, 2, 1).reshape(n_bones, 16), FLOAT)  # column-major
+    return {
+        "attributes": attributes,
+        "indices": buffer.add(indices[:, None], index_type, ELEMENT_ARRAY_BUFFER),
+        "material": 0,
+    }
 
-    nodes = []
-    for b, name in enumerate(track.names):
-        node = {"name": name, "translation": track.offsets[b].tolist()}
-        children = [c for c in range(n_bones) if track.parents[c] == b]
-        if children:
-            node["children"] = children
-        nodes.append(node)
-    mesh_node = {"name": f"{skeleton.name}-body", "mesh": 0, "skin": 0}
-    nodes.append(mesh_node)
 
-    times = buffer.add(track.times[:, None], FLOAT, bounds=True)
-    samplers, channels = [], []
+def glb_bytes(actors: list[Actor], animation: str = "lying-seated-rising-standing") -> bytes:
+    """Returns the .glb file of one or more skeletons moving together in one animation
+    (each sampled from its own start; one that ends early holds its last pose)."""
+    buffer = _Buffer()
+    nodes, scene_nodes, meshes, skins, samplers, channels = [], [], [], [], [], []
 
-    def animate(node: int, path: str, values: np.ndarray) -> None:
+    def animate(node: int, path: str, times: int, values: np.ndarray) -> None:
         samplers.append({"input": times, "output": buffer.add(values, FLOAT), "interpolation": "LINEAR"})
         channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
 
-    animate(0, "translation", track.positions[:, 0])
-    for b in range(n_bones):
-        animate(b, "rotation", track.local_rotations[:, b])
+    for actor in actors:
+        track, first = actor.track, len(nodes)
+        n_bones = len(track.names)
+        for b, name in enumerate(track.names):
+            node = {"name": actor.prefix + name, "translation": track.offsets[b].tolist()}
+            children = [first + c for c in range(n_bones) if track.parents[c] == b]
+            if children:
+                node["children"] = children
+            nodes.append(node)
+        nodes[first]["translation"] = (track.offsets[0] + actor.shift).tolist()
+        rest = rest_positions(track) + actor.shift
+        inverse_bind = np.tile(np.eye(4), (n_bones, 1, 1))
+        inverse_bind[:, :3, 3] = -rest
+        column_major = inverse_bind.transpose(0, 2, 1).reshape(n_bones, 16)
+        skins.append(
+            {
+                "name": actor.prefix + actor.skeleton.name,
+                "joints": list(range(first, first + n_bones)),
+                "skeleton": first,
+                "inverseBindMatrices": buffer.add(column_major, FLOAT),
+            }
+        )
+        meshes.append({"name": actor.prefix + "body", "primitives": [_skinned_mesh(actor, buffer)]})
+        scene_nodes.append(first)
+        times = buffer.add(track.times[:, None], FLOAT, bounds=True)
+        animate(first, "translation", times, track.positions[:, 0] + actor.shift)
+        for b in range(n_bones):
+            animate(first + b, "rotation", times, track.local_rotations[:, b])
+    for k, actor in enumerate(actors):  # the skinned meshes: scene roots without transforms
+        nodes.append({"name": actor.prefix + "body", "mesh": k, "skin": k})
+        scene_nodes.append(len(nodes) - 1)
 
     gltf = {
         "asset": {"version": "2.0", "generator": f"skelevo {__version__}"},
         "scene": 0,
-        "scenes": [{"name": skeleton.name, "nodes": [0, n_bones]}],
+        "scenes": [{"name": actors[0].skeleton.name, "nodes": scene_nodes}],
         "nodes": nodes,
-        "meshes": [
-            {
-                "name": f"{skeleton.name}-body",
-                "primitives": [{"attributes": attributes, "indices": index_accessor, "material": 0}],
-            }
-        ],
+        "meshes": meshes,
         "materials": [
             {
                 "name": "bone",
@@ -207,9 +236,8 @@ def glb_bytes(track: PoseTrack, skeleton: Skeleton) -> bytes:
                 },
             }
         ],
-        "skins": [{"name": skeleton.name, "joints": list(range(n_bones)), "skeleton": 0,
-                   "inverseBindMatrices": ibm_accessor}],
-        "animations": [{"name": "lying-seated-rising-standing", "samplers": samplers, "channels": channels}],
+        "skins": skins,
+        "animations": [{"name": animation, "samplers": samplers, "channels": channels}],
         "accessors": buffer.accessors,
         "bufferViews": buffer.views,
         "buffers": [{"byteLength": len(buffer.data)}],
