@@ -24,6 +24,7 @@ from skelevo.skeleton import load_skeleton
 ROOT = Path(__file__).resolve().parent.parent
 BLENDER_PYTHON = ROOT / ".venv-blender" / "bin" / "python"
 VALIDATOR = ROOT / "tools" / "node_modules" / "gltf-validator"
+THREE = ROOT / "tools" / "node_modules" / "three"
 FPS = 30
 TABLE_I = [b.name for b in load_skeleton().bones]
 
@@ -256,6 +257,25 @@ def test_the_glb_inverse_bind_matrices_undo_the_rest_pose(run_dir):
 def test_the_khronos_validator_finds_no_error_in_the_glb(run_dir):
     issues = validate(run_dir / "best.glb")
     assert issues["numErrors"] == 0, issues["messages"]
+
+
+def test_three_js_plays_the_glb_through_the_simulated_poses(run_dir, simulated):
+    positions, _ = simulated
+    node = shutil.which("node")
+    require_tool("three.js", node is not None and THREE.is_dir(), "make tools (npm ci --prefix tools)")
+    frames = [*range(0, len(positions), 5), len(positions) - 1]
+    done = subprocess.run(
+        [node, str(ROOT / "tools" / "play-gltf.mjs"), str(run_dir / "best.glb"), *(str(f / FPS) for f in frames)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    played = json.loads(done.stdout)
+    assert played["clip"] == "lying-seated-rising-standing" and sorted(played["bones"]) == sorted(TABLE_I)
+    assert played["duration"] == pytest.approx((len(positions) - 1) / FPS, abs=1e-5)
+    three_positions = np.array([[pose[name] for name in TABLE_I] for pose in played["at"]])
+    assert np.abs(three_positions - positions[frames]).max() < 0.01
 
 
 def test_blender_imports_both_files_with_the_20_bones_and_the_last_frame_standing(run_dir, simulated):
