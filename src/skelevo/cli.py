@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
+import shlex
 import sys
 import time
 from datetime import datetime
@@ -22,6 +22,7 @@ from skelevo.config import Config, default_config_text, load_config, with_overri
 from skelevo.errors import ConfigError
 from skelevo.skeleton import skeleton_text
 
+BENCH_SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -68,7 +69,30 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     rp.add_argument("--fps", type=float, default=60.0)
     rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
+
+    bench = sub.add_parser("bench", help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run")
+    bench.add_argument("suite", choices=BENCH_SUITES, metavar="SUITE", help=", ".join(BENCH_SUITES))
+    bench.add_argument("--runs", type=_positive_int, help="reproduce: independent runs (default 100: seeds 0..99)")
+    bench.add_argument("--seeds", type=_seed_range, help="reproduce: seeds A:B (A, A+1, ..., B-1)")
+    bench.add_argument("--samples", type=_positive_int, default=1000, help="difficulty: random vectors (default 1000)")
+    bench.add_argument("--seed", type=_positive_int, default=0, help="difficulty, throughput: seed of the vectors")
+    bench.add_argument("--threads", type=_positive_int, help="native threads (default: one per core)")
+    bench.add_argument("--population", type=_positive_int, default=20, help="throughput: genomes per evaluation")
+    bench.add_argument("--repetitions", type=_positive_int, default=5, help="throughput, run: timed repetitions")
+    bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
+    bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
     return parser
+
+
+def _seed_range(text: str) -> range:
+    first, sep, last = text.partition(":")
+    try:
+        seeds = range(int(first), int(last))
+    except ValueError:
+        seeds = range(0)
+    if not sep or not seeds or seeds.start < 0:
+        raise argparse.ArgumentTypeError(f"expected A:B with 0 <= A < B (seeds A..B-1), found {text!r}")
+    return seeds
 
 
 def _config(args: argparse.Namespace) -> Config:
@@ -101,18 +125,6 @@ def _run_dir(args: argparse.Namespace, config: Config) -> Path:
     return out
 
 
-def _machine() -> dict:
-    import mujoco
-
-    return {
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-        "skelevo": __version__,
-        "platform": platform.platform(),
-    }
-
-
 def _make_dir(out: Path) -> None:
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -127,6 +139,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from skelevo.evolution import evolve
     from skelevo.results import (
         TABLE_HEADER,
+        machine_info,
         print_row,
         result_record,
         write_atomic,
@@ -164,7 +177,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result,
         {
             "timings": {"wall_s": wall, "simulated_steps": steps},
-            "machine": _machine(),
+            "machine": machine_info(),
             "replay": {
                 "config": "config.toml",
                 "skeleton": "skeleton.toml",
@@ -186,42 +199,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.evolution import PER_SKELETON
-    from skelevo.results import check_writable_file, skeleton_record, wilson_interval, write_json
+    from skelevo.bench import difficulty_samples
+    from skelevo.results import check_writable_file, write_json
 
     config = _config(args)
     out = Path(args.out)
     check_writable_file(out)
     with _evaluator(args, config) as evaluator:
-        plan = evaluator.plan
-        rng = np.random.default_rng(args.seed)
-        genomes = np.vstack([np.zeros((1, plan.size)), plan.sample(rng, args.random)])
-        samples = []
-        for start in range(0, len(genomes), 100):
-            batch = genomes[start : start + 100]
-            fit = evaluator(batch)
-            metrics = {k: getattr(fit, k) for k in PER_SKELETON}
-            reasons = [fit.reason(j) for j in range(len(batch))]
-            for j in range(len(batch)):
-                kind = "zero" if start + j == 0 else "random"
-                samples.append({"kind": kind, **skeleton_record(metrics, reasons, batch, j)})
-    random_standing = sum(bool(s["standing"]) for s in samples[1:])
-    lo, hi = wilson_interval(random_standing, args.random)
-    summary = {
-        "zero_stands": bool(samples[0]["standing"]),
-        "zero_outcome": samples[0]["outcome"],
-        "random_samples": args.random,
-        "random_standing": random_standing,
-        "random_standing_rate": random_standing / args.random if args.random else 0.0,
-        "random_standing_rate_95ci": [lo, hi],
-        "seed": args.seed,
-    }
-    report = {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()}
-    write_json(out, report)
+        report = difficulty_samples(evaluator, args.random, np.random.default_rng(args.seed))
+    summary = report["summary"] | {"seed": args.seed}
+    write_json(out, {**report, "summary": summary, "config": config.model_dump()})
+    lo, hi = summary["random_standing_rate_95ci"]
     zero = "stands" if summary["zero_stands"] else "does not stand"
     print(
         f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
-        f"{random_standing} of {args.random} random vectors stand "
+        f"{summary['random_standing']} of {args.random} random vectors stand "
         f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}"
     )
     return EXIT_OK
@@ -249,13 +241,78 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from skelevo import bench
+    from skelevo.results import check_writable_file, write_atomic, write_json
+
+    config = _config(argparse.Namespace(config=args.config, seed=None, threads=None))
+    threads = args.threads if args.threads else (os.cpu_count() or 1)
+    out = Path(args.out) if args.out else Path("runs") / "bench" / f"{args.suite}-{datetime.now():%Y%m%d-%H%M%S}.json"
+    markdown_path = out.with_suffix(".md")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    check_writable_file(out)
+    check_writable_file(markdown_path)
+    if args.runs is not None and args.seeds is not None and args.runs != len(args.seeds):
+        raise ConfigError(f"--runs {args.runs} and --seeds {args.seeds.start}:{args.seeds.stop} disagree; give one")
+    _evaluator(args, config).close()  # bad bones or poses in --config fail here, in one line
+    started = datetime.now().astimezone()
+    t0 = time.perf_counter()
+    if args.suite == "reproduce":
+        seeds = list(args.seeds if args.seeds is not None else range(args.runs if args.runs is not None else 100))
+
+        def progress(run: dict) -> None:
+            verdict = "success" if run["success"] else "FAILED"
+            print(
+                f"seed {run['seed']:>4}: {verdict} in {run['iterations']:>2} iterations, "
+                f"{run['evaluations']:>4} evaluations, {run['wall_s']:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        results = bench.reproduce(config, seeds, threads, progress)
+        table = bench.reproduce_markdown(results)
+    elif args.suite == "difficulty":
+        results = bench.difficulty(config, args.samples, args.seed, threads)
+        table = bench.difficulty_markdown(results)
+    elif args.suite in ("throughput", "scaling"):
+        counts = [threads] if args.suite == "throughput" else list(range(1, max(2, os.cpu_count() or 1) + 1))
+        if args.suite == "throughput" and threads != 1:
+            counts = [1, threads]
+        rows = [bench.throughput(config, n, args.population, args.repetitions, args.seed) for n in counts]
+        results = {"by_threads": rows}
+        table = bench.throughput_markdown(rows)
+    else:
+        extra = [] if args.config is None else ["--config", args.config]
+        if args.threads:
+            extra += ["--threads", str(args.threads)]
+        results = bench.run_command(args.repetitions, extra)
+        table = bench.run_markdown(results)
+    record = {
+        "suite": args.suite,
+        "command": "skelevo " + shlex.join(args.argv),
+        "started": started.isoformat(timespec="seconds"),
+        "bench_wall_s": time.perf_counter() - t0,
+        "commit": bench.commit(),
+        "machine": bench.machine(),
+        "threads": threads,
+        "results": results,
+        "markdown": table,
+    }
+    write_json(out, record)
+    write_atomic(markdown_path, table.encode())
+    sys.stdout.write(table)
+    print(f"skelevo: wrote {out} and {markdown_path}", file=sys.stderr)
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
-        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay}
+        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay, "bench": cmd_bench}
         return commands[args.command](args)
     except ConfigError as exc:
         print(f"skelevo: error: {exc}", file=sys.stderr)

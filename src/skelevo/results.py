@@ -10,6 +10,7 @@ import io
 import json
 import math
 import os
+import platform
 import tempfile
 from pathlib import Path
 from typing import Any, TextIO
@@ -20,6 +21,21 @@ from skelevo.config import Config
 from skelevo.errors import ConfigError
 from skelevo.evolution import EvolutionResult, Iteration
 from skelevo.impulses import ImpulsePlan
+
+
+def machine_info() -> dict:
+    """Returns the versions and platform a result was produced with."""
+    import mujoco
+
+    from skelevo import __version__
+
+    return {
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "skelevo": __version__,
+        "platform": platform.platform(),
+    }
 
 
 def write_atomic(path: Path, data: bytes) -> None:

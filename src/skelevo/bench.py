@@ -1,0 +1,399 @@
+"""Benchmarks: does skelevo reproduce the paper's claims, and how close to the physics
+engine's own limit does it run?
+
+Suites (``skelevo bench SUITE``):
+
+- ``reproduce``: independent runs of an experiment (the default: the paper's), success
+  rate, iterations and evaluations to success, wall time per run, first-iteration
+  success, beside the paper's figures.
+- ``difficulty``: the share of the zero and of random force vectors that stand, with a
+  95 % Wilson interval.
+- ``throughput``: simulated steps per wall second of skelevo's evaluator against raw
+  ``mujoco.rollout`` of the same model, initial state, force inputs and step count with
+  the same threads, in the same process, alternating, several repetitions.
+- ``scaling``: ``throughput`` at 1, 2, ... threads (up to the machine's cores).
+- ``run``: the ``skelevo run`` command itself, in fresh processes: wall time and peak
+  memory.
+
+Every suite returns a JSON-able record (machine, versions, commit, command, parameters,
+results) and a Markdown table; nothing here asserts a timing.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from skelevo.config import Config
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evolution import PER_SKELETON, evolve
+from skelevo.results import skeleton_record, wilson_interval
+
+# What the paper reports (§V-VI) for its experiment, UE4/PhysX, 10 skeletons.
+PAPER = {
+    "runs": "more than 100",
+    "success_rate": "100 %",
+    "max_iterations": "< 40",
+    "example_iterations": "14",
+    "first_iteration_success": 'about 10 % ("about 90 % of cases" need more iterations)',
+    "speed": "real time, rendering included",
+}
+
+
+# --- reproduce ---------------------------------------------------------------------
+
+
+def reproduce_one(config: Config, seed: int, threads: int) -> dict:
+    """Returns the summary of one run of ``config`` with ``seed``: success, iterations,
+    evaluations, whether the first iteration had a standing skeleton, wall time (s,
+    scene building included), simulated steps. A top-level function, so that a cluster
+    backend can ship it to workers."""
+    config = config.model_copy(update={"seed": seed})
+    started = time.perf_counter()
+    with Evaluator(config, threads=threads) as evaluator:
+        result = evolve(evaluator, evaluator.plan, config.evolution, np.random.default_rng(seed))
+        steps = evaluator.simulator.steps_simulated
+    return {
+        "seed": seed,
+        "success": result.success,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "first_iteration_standing": int(result.history[0].standing.sum()),
+        "standing_at_end": int(result.history[-1].standing.sum()),
+        "wall_s": time.perf_counter() - started,
+        "simulated_steps": steps,
+    }
+
+
+def _spread(values: Iterable[float]) -> dict:
+    v = np.asarray(list(values), dtype=float)
+    if v.size == 0:
+        return {"min": None, "median": None, "p90": None, "max": None}
+    return {
+        "min": float(v.min()),
+        "median": float(np.median(v)),
+        "p90": float(np.percentile(v, 90)),
+        "max": float(v.max()),
+    }
+
+
+def reproduce(
+    config: Config,
+    seeds: list[int],
+    threads: int,
+    progress: Callable[[dict], None] | None = None,
+    map_runs: Callable[..., Iterable[dict]] | None = None,
+) -> dict:
+    """Returns the reproduce suite's results over ``seeds``. map_runs(function, items)
+    may spread the runs over workers (it must yield results in order); by default they run
+    one after another in this process."""
+    if map_runs is None:
+        runs_iter = (reproduce_one(config, seed, threads) for seed in seeds)
+    else:
+        runs_iter = map_runs(reproduce_one, [(config, seed, threads) for seed in seeds])
+    runs = []
+    for run in runs_iter:
+        runs.append(run)
+        if progress is not None:
+            progress(run)
+    won = [r for r in runs if r["success"]]
+    lo, hi = wilson_interval(len(won), len(runs))
+    first = sum(r["first_iteration_standing"] > 0 for r in runs)
+    return {
+        "runs": len(runs),
+        "successes": len(won),
+        "success_rate": len(won) / len(runs) if runs else 0.0,
+        "success_rate_95ci": [lo, hi],
+        "iterations_to_success": _spread(r["iterations"] for r in won),
+        "evaluations_to_success": _spread(r["evaluations"] for r in won),
+        "wall_s_per_run": _spread(r["wall_s"] for r in runs),
+        "first_iteration_success_rate": first / len(runs) if runs else 0.0,
+        "first_iteration_all_standing": sum(r["first_iteration_standing"] == config.evolution.population for r in runs),
+        "per_run": runs,
+    }
+
+
+def _fmt(value, digits: int = 0) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def reproduce_markdown(res: dict) -> str:
+    it, ev, wall = res["iterations_to_success"], res["evaluations_to_success"], res["wall_s_per_run"]
+    lo, hi = res["success_rate_95ci"]
+    rows = [
+        ("runs", str(res["runs"]), PAPER["runs"]),
+        (
+            "success rate",
+            f"{100 * res['success_rate']:.0f} % ({res['successes']}/{res['runs']}, "
+            f"95 % CI {100 * lo:.0f}-{100 * hi:.0f} %)",
+            PAPER["success_rate"],
+        ),
+        (
+            "iterations to success: min / median / p90 / max",
+            f"{_fmt(it['min'])} / {_fmt(it['median'], 1)} / {_fmt(it['p90'], 1)} / {_fmt(it['max'])}",
+            f"max {PAPER['max_iterations']}; the example: {PAPER['example_iterations']}",
+        ),
+        (
+            "evaluations to success: min / median / p90 / max",
+            f"{_fmt(ev['min'])} / {_fmt(ev['median'], 1)} / {_fmt(ev['p90'], 1)} / {_fmt(ev['max'])}",
+            "-",
+        ),
+        ("wall time per run, median (max)", f"{_fmt(wall['median'], 2)} s ({_fmt(wall['max'], 2)} s)", PAPER["speed"]),
+        (
+            "runs with a standing skeleton after iteration 1",
+            f"{100 * res['first_iteration_success_rate']:.0f} %",
+            PAPER["first_iteration_success"],
+        ),
+    ]
+    return _table(("", "skelevo", "paper"), rows)
+
+
+# --- difficulty ----------------------------------------------------------------------
+
+
+def difficulty_samples(evaluator: Evaluator, n_random: int, rng: np.random.Generator, batch: int = 100) -> dict:
+    """Returns the zero force vector's and ``n_random`` uniform random vectors' records
+    (forces, fitness, whether each stands) with the standing rate and its 95 % interval."""
+    plan = evaluator.plan
+    genomes = np.vstack([np.zeros((1, plan.size)), plan.sample(rng, n_random)])
+    samples = []
+    for start in range(0, len(genomes), batch):
+        chunk = genomes[start : start + batch]
+        fit = evaluator(chunk)
+        metrics = {k: getattr(fit, k) for k in PER_SKELETON}
+        reasons = [fit.reason(j) for j in range(len(chunk))]
+        for j in range(len(chunk)):
+            kind = "zero" if start + j == 0 else "random"
+            samples.append({"kind": kind, **skeleton_record(metrics, reasons, chunk, j)})
+    standing = sum(bool(s["standing"]) for s in samples[1:])
+    lo, hi = wilson_interval(standing, n_random)
+    summary = {
+        "zero_stands": bool(samples[0]["standing"]),
+        "zero_outcome": samples[0]["outcome"],
+        "random_samples": n_random,
+        "random_standing": standing,
+        "random_standing_rate": standing / n_random if n_random else 0.0,
+        "random_standing_rate_95ci": [lo, hi],
+    }
+    return {"summary": summary, "active_bones": list(plan.bones), "samples": samples}
+
+
+def difficulty(config: Config, n_random: int, seed: int, threads: int) -> dict:
+    """Returns the difficulty suite's results (the summary; samples are left out)."""
+    with Evaluator(config, threads=threads) as evaluator:
+        return difficulty_samples(evaluator, n_random, np.random.default_rng(seed))["summary"] | {"seed": seed}
+
+
+def difficulty_markdown(res: dict) -> str:
+    lo, hi = res["random_standing_rate_95ci"]
+    rows = [
+        ("zero force vector", "stands" if res["zero_stands"] else f"does not stand ({res['zero_outcome']})"),
+        (
+            f"{res['random_samples']} uniform random vectors (seed {res['seed']})",
+            f"{res['random_standing']} stand: {100 * res['random_standing_rate']:.1f} % "
+            f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)",
+        ),
+    ]
+    return _table(("force vectors", "result"), rows)
+
+
+# --- throughput and scaling ----------------------------------------------------------
+
+
+def _raw_controls(evaluator: Evaluator, genomes: np.ndarray, nstep: int) -> np.ndarray:
+    """Returns the controls skelevo applies, for ``nstep`` steps: (n x nstep x ncontrol)."""
+    scene = evaluator.scene
+    window = min(scene.window_steps, nstep)
+    controls = np.empty((len(genomes), nstep, scene.model.nu + 6 * scene.model.nbody))
+    controls[:, :window] = scene.window_controls(genomes, window)
+    controls[:, window:, : scene.model.nu] = scene.standing_ctrl
+    controls[:, window:, scene.model.nu :] = 0.0
+    return controls
+
+
+def throughput(config: Config, threads: int, population: int, repetitions: int, seed: int = 0) -> dict:
+    """Returns simulated steps per second of skelevo's evaluator (simulation, early stop,
+    fitness) and of raw ``mujoco.rollout`` on the same model, initial state and controls
+    for the same mean number of steps per skeleton, with the same threads. The two are
+    timed alternately, ``repetitions`` times each, in this process."""
+    from skelevo.simulation import CONTROL_SPEC
+
+    with Evaluator(config, threads=threads) as evaluator:
+        scene, sim = evaluator.scene, evaluator.simulator
+        genomes = scene.plan.sample(np.random.default_rng(seed), population)
+        before = sim.steps_simulated
+        evaluate(sim, evaluator.goal, genomes)  # warm-up; fixes the step count
+        steps = sim.steps_simulated - before
+        nstep = int(round(steps / population))
+        controls = _raw_controls(evaluator, genomes, nstep)
+        initial = np.tile(scene.seated_state, (population, 1))
+        model = scene.model
+        datas = [mujoco.MjData(model) for _ in range(sim.threads)]
+        warm = np.zeros((population, model.nv))
+        skelevo_s, raw_s = [], []
+        with mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
+            pool.rollout(
+                [model] * population,
+                datas,
+                initial,
+                controls,
+                control_spec=CONTROL_SPEC,
+                nstep=nstep,
+                initial_warmstart=warm,
+            )  # warm-up
+            for _ in range(repetitions):
+                t = time.perf_counter()
+                evaluate(sim, evaluator.goal, genomes)
+                skelevo_s.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                pool.rollout(
+                    [model] * population,
+                    datas,
+                    initial,
+                    controls,
+                    control_spec=CONTROL_SPEC,
+                    nstep=nstep,
+                    initial_warmstart=warm,
+                )
+                raw_s.append(time.perf_counter() - t)
+    skelevo_rate = steps / float(np.median(skelevo_s))
+    raw_rate = population * nstep / float(np.median(raw_s))
+    return {
+        "threads": threads,
+        "population": population,
+        "repetitions": repetitions,
+        "skelevo_steps": steps,
+        "raw_steps": population * nstep,
+        "skelevo_s": skelevo_s,
+        "raw_s": raw_s,
+        "skelevo_steps_per_s": skelevo_rate,
+        "raw_steps_per_s": raw_rate,
+        "ratio": skelevo_rate / raw_rate,
+        "skelevo_us_per_step": 1e6 / skelevo_rate,
+        "raw_us_per_step": 1e6 / raw_rate,
+    }
+
+
+def throughput_markdown(rows: list[dict]) -> str:
+    base = {r["threads"]: r for r in rows}.get(1)
+    lines = []
+    for r in rows:
+        speedup = "-" if base is None else f"{r['skelevo_steps_per_s'] / base['skelevo_steps_per_s']:.2f}×"
+        raw_speedup = "-" if base is None else f"{r['raw_steps_per_s'] / base['raw_steps_per_s']:.2f}×"
+        lines.append(
+            (
+                str(r["threads"]),
+                f"{r['skelevo_steps_per_s']:,.0f} ({r['skelevo_us_per_step']:.1f} µs)",
+                f"{r['raw_steps_per_s']:,.0f} ({r['raw_us_per_step']:.1f} µs)",
+                f"{r['ratio']:.3f}",
+                speedup,
+                raw_speedup,
+            )
+        )
+    header = (
+        "threads",
+        "skelevo steps/s (per step)",
+        "raw rollout steps/s (per step)",
+        "skelevo / raw",
+        "skelevo vs 1 thread",
+        "raw vs 1 thread",
+    )
+    return _table(header, lines)
+
+
+# --- run: the command itself -----------------------------------------------------------
+
+
+def run_command(repetitions: int, extra_args: list[str]) -> dict:
+    """Returns wall time and peak resident memory of ``skelevo run`` in fresh processes
+    (the interpreter's start and imports included), ``repetitions`` times."""
+    walls, peaks, exits = [], [], []
+    with tempfile.TemporaryDirectory(prefix="skelevo-bench-") as tmp:
+        for i in range(repetitions):
+            out = Path(tmp) / f"run{i}"
+            cmd = [sys.executable, "-m", "skelevo", "run", "--out", str(out), *extra_args]
+            before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            walls.append(time.perf_counter() - t)
+            exits.append(proc.returncode)
+            # ru_maxrss of children is the largest child so far (KiB on Linux): a child
+            # that peaks lower than an earlier one is not seen, which only matters for the
+            # maximum, the figure reported.
+            peaks.append(max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024)
+    return {
+        "repetitions": repetitions,
+        "args": extra_args,
+        "wall_s": walls,
+        "wall_s_median": float(np.median(walls)),
+        "peak_rss_mib": float(max(peaks)),
+        "exit_status": exits,
+    }
+
+
+def run_markdown(res: dict) -> str:
+    rows = [
+        ("command", "`" + " ".join(["skelevo", "run", *res["args"]]) + "`"),
+        (f"wall time, median of {res['repetitions']}", f"{res['wall_s_median']:.2f} s"),
+        ("wall times", ", ".join(f"{w:.2f}" for w in res["wall_s"]) + " s"),
+        ("peak resident memory", f"{res['peak_rss_mib']:.0f} MiB"),
+        ("exit status", ", ".join(map(str, res["exit_status"]))),
+    ]
+    return _table(("", "measured"), rows)
+
+
+# --- records --------------------------------------------------------------------------
+
+
+def _table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def commit() -> str:
+    """Returns the git commit of the source tree (with '+dirty' for local changes), or
+    'unknown' outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def cpu_model() -> str:
+    """Returns the processor's name as the OS reports it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict:
+    """Returns what the figures depend on: processor, cores, versions."""
+    from skelevo.results import machine_info
+
+    return machine_info() | {"cpu": cpu_model(), "cores": os.cpu_count()}

@@ -1,0 +1,66 @@
+"""The benchmark suites on tiny settings: their records are complete and consistent with
+the runs and evaluations they summarise. No timing is asserted."""
+
+import json
+
+import pytest
+
+from skelevo import bench
+from skelevo.cli import main
+
+
+def _bench(tmp_path, capsys, *argv):
+    out = tmp_path / "bench.json"
+    status = main(["bench", *argv, "--threads", "2", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    record = json.loads(out.read_text())
+    return record, captured.out, out.with_suffix(".md").read_text()
+
+
+def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(tmp_path, capsys):
+    record, table, markdown = _bench(tmp_path, capsys, "reproduce", "--seeds", "0:2")
+    res = record["results"]
+    assert [r["seed"] for r in res["per_run"]] == [0, 1]
+    assert res["runs"] == 2 and res["successes"] == sum(r["success"] for r in res["per_run"])
+    iterations = sorted(r["iterations"] for r in res["per_run"] if r["success"])
+    assert res["iterations_to_success"]["min"] == iterations[0]
+    assert res["iterations_to_success"]["max"] == iterations[-1]
+    assert "paper" in markdown and markdown == table == record["markdown"]
+    assert record["machine"]["cores"] >= 1 and record["commit"]
+    assert record["command"].startswith("skelevo bench reproduce --seeds 0:2")
+
+    run_dir = tmp_path / "plain"
+    main(["run", "--seed", "1", "--threads", "1", "--out", str(run_dir)])
+    plain = json.loads((run_dir / "result.json").read_text())
+    assert (plain["iterations"], plain["evaluations"]) == (res["per_run"][1]["iterations"], res["per_run"][1]["evaluations"])
+
+
+def test_difficulty_counts_the_zero_vector_apart_from_the_random_ones(tmp_path, capsys):
+    record, _, _ = _bench(tmp_path, capsys, "difficulty", "--samples", "20")
+    res = record["results"]
+    assert res["zero_stands"] is False  # no force, no rise
+    assert res["random_samples"] == 20 and 0 <= res["random_standing"] <= 20
+    lo, hi = res["random_standing_rate_95ci"]
+    assert lo <= res["random_standing_rate"] <= hi
+
+
+def test_throughput_times_skelevo_and_raw_rollout_over_the_same_steps(config):
+    res = bench.throughput(config, threads=2, population=2, repetitions=1)
+    assert abs(res["raw_steps"] - res["skelevo_steps"]) <= res["population"]  # rounding of the mean
+    assert len(res["skelevo_s"]) == len(res["raw_s"]) == 1
+    assert res["ratio"] == pytest.approx(res["skelevo_steps_per_s"] / res["raw_steps_per_s"])
+
+
+def test_scaling_measures_one_thread_and_every_core(tmp_path, capsys):
+    record, _, _ = _bench(tmp_path, capsys, "scaling", "--population", "2", "--repetitions", "1")
+    threads = [r["threads"] for r in record["results"]["by_threads"]]
+    assert threads[0] == 1 and threads[-1] >= 2
+
+
+def test_seed_ranges_that_are_empty_or_malformed_are_one_line_errors(tmp_path, capsys):
+    for bad in ("5:5", "x:3", "7", "-1:4"):
+        status = main(["bench", "reproduce", f"--seeds={bad}", "--out", str(tmp_path / "b.json")])
+        err = capsys.readouterr().err
+        assert status == 2 and err.count("\n") == 1 and "A:B" in err
+    assert not (tmp_path / "b.json").exists()
