@@ -26,12 +26,14 @@ from skelevo.model import BuiltModel, pose_qpos
 class InitialPose:
     """The stored start of every evaluation.
 
-    script: (frames x nq) qpos of the lying-to-seated motion at the physics timestep,
-    followed by the settling. seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0.
-    seated_ctrl, standing_ctrl: (nu,) tone targets of the two poses, rad.
+    settling: (frames x nq) qpos of the seated pose settling, at the physics timestep.
+    seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0. seated_ctrl, standing_ctrl:
+    (nu,) tone targets of the two poses, rad. The kinematic lying-to-seated motion that
+    comes before the settling is only needed to show the whole motion: see
+    ``lying_to_seated``.
     """
 
-    script: np.ndarray
+    settling: np.ndarray
     seated_state: np.ndarray
     seated_ctrl: np.ndarray
     standing_ctrl: np.ndarray
@@ -58,7 +60,7 @@ def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
 
 
 def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
-    """Returns the scripted lying-to-seated motion and the settled seated state."""
+    """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
     poses = config.poses
     _checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
@@ -68,6 +70,29 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     standing_ctrl = standing[built.actuator_of_qpos]
 
     h = model.opt.timestep
+    settling = []
+    data = mujoco.MjData(model)
+    data.qpos[:] = seated
+    data.ctrl[:] = seated_ctrl
+    mujoco.mj_forward(model, data)
+    for _ in range(int(round(poses.settle_time / h))):
+        mujoco.mj_step(model, data)
+        settling.append(data.qpos.copy())
+    if not np.isfinite(data.qpos).all():
+        raise ConfigError("poses.seated: the seated pose diverged while settling")
+    data.time = 0.0
+    state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return InitialPose(
+        settling=np.array(settling), seated_state=state, seated_ctrl=seated_ctrl, standing_ctrl=standing_ctrl
+    )
+
+
+def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
+    """Returns the scripted, kinematic lying-to-seated motion: (frames x nq) qpos at the
+    physics timestep over ``poses.script_time``, resting on the floor. (About 0.8 s of
+    Python for the default: computed only when a motion is shown, not for evaluation.)"""
+    poses, h = config.poses, built.model.opt.timestep
     frames = max(2, int(round(poses.script_time / h)))
     script = []
     for s in np.linspace(0.0, 1.0, frames):
@@ -81,22 +106,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         }
         pitch = (1 - s) * poses.lying.root_pitch + s * poses.seated.root_pitch
         script.append(pose_qpos(built, joints, pitch))
-
-    data = mujoco.MjData(model)
-    data.qpos[:] = seated
-    data.ctrl[:] = seated_ctrl
-    mujoco.mj_forward(model, data)
-    for _ in range(int(round(poses.settle_time / h))):
-        mujoco.mj_step(model, data)
-        script.append(data.qpos.copy())
-    if not np.isfinite(data.qpos).all():
-        raise ConfigError("poses.seated: the seated pose diverged while settling")
-    data.time = 0.0
-    state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
-    mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    return InitialPose(
-        script=np.array(script), seated_state=state, seated_ctrl=seated_ctrl, standing_ctrl=standing_ctrl
-    )
+    return np.array(script)
 
 
 def _angles(pose: PoseConfig, name: str, n: int) -> list[float]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import mujoco.rollout
@@ -23,7 +24,7 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.impulses import ImpulsePlan, make_plan
-from skelevo.initial_pose import make_initial_pose
+from skelevo.initial_pose import lying_to_seated, make_initial_pose
 from skelevo.model import BuiltModel, build_model
 from skelevo.skeleton import load_skeleton
 
@@ -41,7 +42,13 @@ class Scene:
     seated_state: np.ndarray  # (nstate,) mjSTATE_FULLPHYSICS, time 0
     seated_ctrl: np.ndarray  # (nu,) tone targets of the seated pose, rad
     standing_ctrl: np.ndarray  # (nu,) tone targets of the standing pose, rad
-    script: np.ndarray  # (frames x nq) the scripted lying-to-seated motion and settling
+    settling: np.ndarray  # (frames x nq) the seated pose settling before time 0
+
+    @cached_property
+    def script(self) -> np.ndarray:
+        """Returns the motion before time 0: scripted lying-to-seated, then the settling,
+        (frames x nq) qpos at the physics timestep."""
+        return np.vstack([lying_to_seated(self.built, self.config), self.settling])
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -212,5 +219,5 @@ def make_scene(config: Config) -> Scene:
         seated_state=start.seated_state,
         seated_ctrl=start.seated_ctrl,
         standing_ctrl=start.standing_ctrl,
-        script=start.script,
+        settling=start.settling,
     )
