@@ -174,13 +174,13 @@ class Simulator:
             speed = np.abs(states[:, :, qvel]).max(axis=2)
             still = speed < cfg.physics.static_speed
             still[:, : max(0, window - t0)] = False  # stillness counts only after the burst
-            run = static_run[active]
-            done_at = np.full(len(active), -1)
-            for k in range(nstep):  # (cheap: nstep x batch booleans)
-                run = np.where(still[:, k], run + 1, 0)
-                newly = (run >= static_needed) & (done_at < 0)
-                done_at[newly] = k
-            static_run[active] = run
+            # Length of the still run ending at each step, carried over from the last chunk.
+            steps = np.arange(nstep)
+            last_moving = np.maximum.accumulate(np.where(still, -1, steps), axis=1)
+            run = np.where(last_moving >= 0, steps - last_moving, static_run[active, None] + steps + 1)
+            reached = run >= static_needed
+            done_at = np.where(reached.any(axis=1), reached.argmax(axis=1), -1)
+            static_run[active] = run[:, -1]
             ended = t0 + nstep >= max_steps
             for row, idx in enumerate(active):
                 stop = done_at[row] if done_at[row] >= 0 else nstep - 1
