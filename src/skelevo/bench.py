@@ -63,6 +63,8 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
     with Evaluator(config, threads=threads) as evaluator:
         result = evolve(evaluator, evaluator.plan, config.evolution, np.random.default_rng(seed))
         steps = evaluator.simulator.steps_simulated
+        timestep = evaluator.scene.timestep
+    wall = time.perf_counter() - started
     return {
         "seed": seed,
         "success": result.success,
@@ -70,8 +72,9 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
         "evaluations": result.evaluations,
         "first_iteration_standing": int(result.history[0].standing.sum()),
         "standing_at_end": int(result.history[-1].standing.sum()),
-        "wall_s": time.perf_counter() - started,
+        "wall_s": wall,
         "simulated_steps": steps,
+        "simulated_skeleton_s_per_wall_s": steps * timestep / wall,
     }
 
 
@@ -117,6 +120,7 @@ def reproduce(
         "iterations_to_success": _spread(r["iterations"] for r in won),
         "evaluations_to_success": _spread(r["evaluations"] for r in won),
         "wall_s_per_run": _spread(r["wall_s"] for r in runs),
+        "simulated_skeleton_s_per_wall_s": _spread(r["simulated_skeleton_s_per_wall_s"] for r in runs),
         "first_iteration_success_rate": first / len(runs) if runs else 0.0,
         "first_iteration_all_standing": sum(r["first_iteration_standing"] == config.evolution.population for r in runs),
         "per_run": runs,
@@ -148,7 +152,12 @@ def reproduce_markdown(res: dict) -> str:
             f"{_fmt(ev['min'])} / {_fmt(ev['median'], 1)} / {_fmt(ev['p90'], 1)} / {_fmt(ev['max'])}",
             "-",
         ),
-        ("wall time per run, median (max)", f"{_fmt(wall['median'], 2)} s ({_fmt(wall['max'], 2)} s)", PAPER["speed"]),
+        ("wall time per run, median (max)", f"{_fmt(wall['median'], 2)} s ({_fmt(wall['max'], 2)} s)", "-"),
+        (
+            "simulated skeleton-seconds per wall second, median",
+            f"{_fmt(res['simulated_skeleton_s_per_wall_s']['median'], 0)} (10 = real time for 10 skeletons)",
+            PAPER["speed"],
+        ),
         (
             "runs with a standing skeleton after iteration 1",
             f"{100 * res['first_iteration_success_rate']:.0f} %",
