@@ -77,7 +77,7 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     run_dir = Path(run_dir)
     history = load_result(run_dir)["history"]
     iteration = len(history) if iteration is None else iteration
-    n = len(history[-1]["skeletons"])
+    n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
     actors, frames, standing = [], 0, True
     for index in range(1, n + 1):
         track, bones, motion = motion_track(run_dir, index, iteration, fps)
