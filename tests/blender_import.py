@@ -20,7 +20,7 @@ def _armature():
 
 def _last_frame(armature) -> dict:
     """Returns the action's keyframe count and, at its last key, every bone's head and
-    tail and the lowest point of any mesh bound to the armature (Blender world, m)."""
+    tail and the height range of the meshes it deforms (Blender world, m)."""
     action = armature.animation_data.action
     keys = sorted({round(k.co[0], 4) for fc in _fcurves(armature, action) for k in fc.keyframe_points})
     scene = bpy.context.scene
@@ -28,14 +28,13 @@ def _last_frame(armature) -> dict:
     scene.frame_set(int(last), subframe=last - int(last))
     world = armature.matrix_world
     bones = {b.name: {"head": list(world @ b.head), "tail": list(world @ b.tail)} for b in armature.pose.bones}
-    lowest = None
+    heights = []
     graph = bpy.context.evaluated_depsgraph_get()
     for obj in scene.objects:
         if obj.type == "MESH" and obj.find_armature() == armature:
             evaluated = obj.evaluated_get(graph)
             mesh = evaluated.to_mesh()
-            z = min((evaluated.matrix_world @ v.co).z for v in mesh.vertices)
-            lowest = z if lowest is None else min(lowest, z)
+            heights += [(evaluated.matrix_world @ v.co).z for v in mesh.vertices]
             evaluated.to_mesh_clear()
     return {
         "bone_names": [b.name for b in armature.data.bones],
@@ -44,7 +43,7 @@ def _last_frame(armature) -> dict:
         "last_key": last,
         "scene_fps": scene.render.fps / scene.render.fps_base,
         "bones": bones,
-        "lowest_mesh_z": lowest,
+        "mesh_z_range": [min(heights), max(heights)] if heights else None,
     }
 
 

@@ -214,6 +214,12 @@ def test_every_euler_order_recomposes_the_rotation_it_decomposed():
         assert np.abs(recomposed - matrices).max() < 1e-9, order
 
 
+def test_y_up_is_a_rotation_that_stands_the_body_up_facing_plus_z():
+    assert np.allclose(TO_Y_UP @ TO_Y_UP.T, np.eye(3)) and np.linalg.det(TO_Y_UP) == pytest.approx(1.0)
+    up, forward = TO_Y_UP @ [0, 0, 1], TO_Y_UP @ [1, 0, 0]  # MuJoCo's up and the body's forward
+    assert np.array_equal(up, [0, 1, 0]) and np.array_equal(forward, [0, 0, 1])
+
+
 def test_a_run_ends_by_writing_the_best_motion_as_bvh_and_glb(run_dir, simulated):
     _, standing = simulated
     assert standing, "the fixture's best skeleton must stand for the checks below"
@@ -299,9 +305,14 @@ def test_blender_imports_both_files_with_the_20_bones_and_the_last_frame_standin
         neck, hips, ankles = z["Head"], max(z["L-UpperLeg"], z["R-UpperLeg"]), max(z["L-Foot"], z["R-Foot"])
         assert neck > hips + 0.4 and hips > ankles + 0.6, path
         assert 0.03 < ankles < 0.12, path  # ankle height of a person standing on the floor
-    toes = [report[bvh]["bones"][foot]["tail"][2] for foot in ("L-Foot", "R-Foot")]  # End Sites on the sole
-    assert np.allclose(toes, 0.0, atol=0.03)
-    assert abs(report[glb]["lowest_mesh_z"]) < 0.03  # the skinned soles on the floor
+        left, right = seen["bones"]["L-UpperLeg"]["head"], seen["bones"]["R-UpperLeg"]["head"]
+        assert left[0] - right[0] > 0.15, path  # facing Blender's front (-Y), its left at +X: not mirrored
+    for foot in ("L-Foot", "R-Foot"):  # the BVH's End Sites: toes on the sole, ahead of the ankle
+        ankle, toe = report[bvh]["bones"][foot]["head"], report[bvh]["bones"][foot]["tail"]
+        assert abs(toe[2]) < 0.03 and toe[1] < ankle[1] - 0.1
+    bottom, top = report[glb]["mesh_z_range"]  # the skinned body: soles on the floor, top of the head
+    stature = load_skeleton().stature
+    assert abs(bottom) < 0.03 and abs(top - stature) < 0.05
 
 
 def test_an_export_failure_at_the_end_of_a_run_keeps_the_run_and_says_so_in_one_line(pair_run):
