@@ -33,7 +33,10 @@ def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(
     run_dir = tmp_path / "plain"
     main(["run", "--seed", "1", "--threads", "1", "--out", str(run_dir)])
     plain = json.loads((run_dir / "result.json").read_text())
-    assert (plain["iterations"], plain["evaluations"]) == (res["per_run"][1]["iterations"], res["per_run"][1]["evaluations"])
+    assert (plain["iterations"], plain["evaluations"]) == (
+        res["per_run"][1]["iterations"],
+        res["per_run"][1]["evaluations"],
+    )
 
 
 def test_difficulty_counts_the_zero_vector_apart_from_the_random_ones(tmp_path, capsys):
