@@ -1,4 +1,4 @@
-"""Command line: ``skelevo run``, ``skelevo config``, ``skelevo evaluate``.
+"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``render``, ``view``.
 
 Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
 without that (result.json is still written), 2 for bad input (one line, no traceback),
@@ -52,6 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
     run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -68,6 +69,17 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     rp.add_argument("--fps", type=float, default=60.0)
     rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
+
+    rd = sub.add_parser("render", help="write run.mp4, filmstrip.png, fitness.png and report.html of a run")
+    rd.add_argument("run_dir")
+    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (height follows; default 960)")
+    rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20); the motion plays in real time")
+    rd.add_argument("--threads", type=_positive_int, help="native threads for the re-simulation")
+
+    vw = sub.add_parser("view", help="replay one skeleton of a run in MuJoCo's interactive viewer")
+    vw.add_argument("run_dir")
+    vw.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    vw.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     return parser
 
 
@@ -182,7 +194,55 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{wall:.1f} s; wrote {out / 'result.json'}",
         flush=True,
     )
+    if not args.no_render:
+        from skelevo.render import FPS, WIDTH, NoOpenGL
+
+        try:
+            _render(out, width=WIDTH, fps=FPS, threads=config.threads)
+        except NoOpenGL as exc:
+            print(f"skelevo: no video or film strip: {exc}", file=sys.stderr, flush=True)
+    _report(out)
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
+
+
+def _render(run_dir: Path, width: int, fps: float, threads: int | None) -> None:
+    from skelevo.render import render_run
+
+    rendered = render_run(run_dir, width=width, fps=fps, threads=threads)
+    print(
+        f"skelevo: wrote {run_dir / 'run.mp4'} ({sum(rendered.frames_per_iteration)} frames, "
+        f"{rendered.width}x{rendered.height}, {rendered.fps:g} fps) and {run_dir / 'filmstrip.png'} "
+        f"in {rendered.seconds:.1f} s",
+        flush=True,
+    )
+
+
+def _report(run_dir: Path) -> None:
+    from skelevo.report import write_fitness_plot, write_report
+
+    write_fitness_plot(run_dir)
+    print(f"skelevo: wrote {run_dir / 'fitness.png'} and {write_report(run_dir)}", flush=True)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from skelevo.replay import load_result
+
+    if not 1.0 <= args.fps <= 120.0:
+        raise ConfigError(f"--fps: expected 1..120, found {args.fps:g}")
+    if not 64 <= args.width <= 3840:
+        raise ConfigError(f"--width: expected 64..3840 px, found {args.width}")
+    run_dir = Path(args.run_dir)
+    load_result(run_dir)  # a finished run directory, before any work
+    _render(run_dir, width=args.width, fps=args.fps, threads=args.threads)
+    _report(run_dir)
+    return EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from skelevo.viewer import view
+
+    view(Path(args.run_dir), args.skeleton, args.iteration)
+    return EXIT_OK
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -255,7 +315,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
-        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay}
+        commands = {
+            "run": cmd_run,
+            "evaluate": cmd_evaluate,
+            "replay": cmd_replay,
+            "render": cmd_render,
+            "view": cmd_view,
+        }
         return commands[args.command](args)
     except ConfigError as exc:
         print(f"skelevo: error: {exc}", file=sys.stderr)

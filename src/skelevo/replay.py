@@ -17,6 +17,8 @@ import numpy as np
 from skelevo.config import load_config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
+from skelevo.fitness import Goal
+from skelevo.simulation import Scene
 
 
 @dataclass(frozen=True)
@@ -46,20 +48,12 @@ def load_result(run_dir: Path) -> dict:
         raise ConfigError(f"{path}: cannot read ({exc})") from None
 
 
-def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
-    """Returns the motion of one skeleton (1-based; default the best) at an iteration
-    (1-based; default the last) of a finished run."""
+def open_run(run_dir: Path, threads: int | None = 1) -> tuple[dict, Evaluator]:
+    """Returns result.json of a finished run and an evaluator of its config and skeleton
+    (threads: None for the config's), checked to start from the run's stored seated
+    state. The caller closes the evaluator."""
     run_dir = Path(run_dir)
     result = load_result(run_dir)
-    history = result["history"]
-    iteration = len(history) if iteration is None else iteration
-    if not 1 <= iteration <= len(history):
-        raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
-    row = history[iteration - 1]
-    index = row["best"] if skeleton is None else skeleton
-    if not 1 <= index <= len(row["skeletons"]):
-        raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
-    record = row["skeletons"][index - 1]
     config = load_config(run_dir / "config.toml")
     if (run_dir / "skeleton.toml").is_file():  # the skeleton as it was when the run was made
         config = config.model_copy(update={"skeleton": str(run_dir / "skeleton.toml")})
@@ -67,14 +61,38 @@ def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = N
         stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
-    with Evaluator(config, threads=1) as evaluator:
+    evaluator = Evaluator(config, threads=threads)
+    seated = evaluator.scene.seated_state
+    if stored.shape != seated.shape or not np.array_equal(stored, seated):
+        evaluator.close()
+        raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
+    return result, evaluator
+
+
+def _run_forces(run_dir: Path, record: dict, size: int) -> np.ndarray:
+    forces = np.array(record["forces_Ns"], dtype=float)
+    if forces.shape != (size,):
+        n = forces.shape[-1] if forces.ndim else 0
+        raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
+    return forces
+
+
+def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
+    """Returns the motion of one skeleton (1-based; default the best) at an iteration
+    (1-based; default the last) of a finished run."""
+    run_dir = Path(run_dir)
+    history = load_result(run_dir)["history"]
+    iteration = len(history) if iteration is None else iteration
+    if not 1 <= iteration <= len(history):
+        raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
+    row = history[iteration - 1]
+    index = row["best"] if skeleton is None else skeleton
+    if not 1 <= index <= len(row["skeletons"]):
+        raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
+    _, evaluator = open_run(run_dir)
+    with evaluator:
         scene = evaluator.scene
-        if stored.shape != scene.seated_state.shape or not np.array_equal(stored, scene.seated_state):
-            raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
-        forces = np.array(record["forces_Ns"], dtype=float)[None, :]
-        if forces.shape[1] != scene.plan.size:
-            n, size = forces.shape[1], scene.plan.size
-            raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
+        forces = _run_forces(run_dir, row["skeletons"][index - 1], scene.plan.size)[None, :]
         fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
     nq = scene.model.nq
     rise = outcome.trajectory[0][:, 1 : 1 + nq]
@@ -95,3 +113,66 @@ def frames_at(motion: Motion, fps: float) -> np.ndarray:
     if (len(motion.qpos) - 1) % stride:
         frames = np.vstack([frames, motion.qpos[-1:]])
     return frames
+
+
+@dataclass(frozen=True)
+class RunMotions:
+    """Every skeleton's rise at every iteration of a run, sampled at ``fps`` (frames/s).
+
+    motions: one (frames x nq) qpos array per distinct genome of the run: the seated
+    start, the rise until the skeleton came to rest, then its final pose as last frame.
+    motion_of: (iterations x population) index into motions of each skeleton (0-based).
+    history: result.json's history, whose skeleton indices are 1-based.
+    """
+
+    history: list[dict]
+    scene: Scene
+    goal: Goal
+    fps: float
+    motions: list[np.ndarray]
+    motion_of: np.ndarray
+
+
+def replay_run(run_dir: Path, fps: float, threads: int | None = None, batch: int = 16) -> RunMotions:
+    """Returns the motions of a whole run, simulating each distinct genome once (elites
+    repeat across iterations); checks that each replay has the fitness the run recorded."""
+    run_dir = Path(run_dir)
+    result, evaluator = open_run(run_dir, threads)
+    with evaluator:
+        scene = evaluator.scene
+        distinct: dict[bytes, int] = {}
+        genomes: list[np.ndarray] = []
+        recorded: list[float] = []
+        motion_of = []
+        for row in result["history"]:
+            indices = []
+            for record in row["skeletons"]:
+                forces = _run_forces(run_dir, record, scene.plan.size)
+                if forces.tobytes() not in distinct:
+                    distinct[forces.tobytes()] = len(genomes)
+                    genomes.append(forces)
+                    recorded.append(np.inf if record["fitness"] is None else record["fitness"])
+                indices.append(distinct[forces.tobytes()])
+            motion_of.append(indices)
+        motions = []
+        for start in range(0, len(genomes), batch):
+            chunk = np.array(genomes[start : start + batch])
+            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, chunk, keep_trajectory=True)
+            if not np.array_equal(fitness.psi, recorded[start : start + batch]):
+                raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
+            for trajectory, settled in zip(outcome.trajectory, outcome.settled, strict=True):
+                motions.append(_rise_frames(scene, trajectory, bool(settled), fps))
+    return RunMotions(result["history"], scene, evaluator.goal, fps, motions, np.array(motion_of))
+
+
+def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float) -> np.ndarray:
+    """Returns qpos at fps from the seated state until the body came to rest (the start of
+    its last physics.static_time when settled), then the final qpos. (frames x nq)."""
+    nq, h = scene.model.nq, scene.timestep
+    qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
+    finite = np.isfinite(qpos).all(axis=1)
+    qpos = qpos[: len(qpos) if finite.all() else int(np.argmin(finite))]  # a diverged body: until it blew up
+    still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
+    rest = max(0, len(qpos) - still)
+    steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)
+    return np.vstack([qpos[steps], qpos[-1:]])

@@ -1,0 +1,190 @@
+"""A run for a person to look at: the fitness plot and one self-contained HTML page.
+
+``fitness.png``: best and median Psi per iteration, and how many stand (matplotlib, Agg,
+no display needed). ``report.html``: the iteration table (the paper's Table II, with best
+Psi and standing), the plot and the film strip embedded as data URIs, the video as
+``<video src="run.mp4">`` beside it (the page says so when there is none), links to the
+exports that exist, and the config used. It loads nothing from the network, so it works
+offline and from any copy of the run directory.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from skelevo.replay import load_result
+from skelevo.results import write_atomic
+
+EXPORTS = {"best.bvh": "BVH motion of the best skeleton", "best.glb": "glTF (binary) of the best skeleton"}
+
+
+def _finite(values: list) -> np.ndarray:
+    """Returns the values as floats, None (a diverged skeleton in result.json) as inf."""
+    return np.array([math.inf if v is None else v for v in values], dtype=float)
+
+
+def fitness_plot(history: list[dict]) -> bytes:
+    """Returns the PNG of best and median Psi (m) per iteration above how many stand."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    iterations = [row["iteration"] for row in history]
+    fitness = [_finite(row["fitness"]) for row in history]
+    best = [f.min() for f in fitness]
+    median = [float(np.median(f)) for f in fitness]
+    standing = [sum(bool(s) for s in row["standing"]) for row in history]
+    population = len(history[0]["standing"])
+
+    figure = Figure(figsize=(7.0, 4.6), dpi=100, layout="constrained")
+    FigureCanvasAgg(figure)
+    psi_axes, stand_axes = figure.subplots(2, 1, sharex=True, height_ratios=[3, 2])
+    psi_axes.plot(iterations, np.where(np.isfinite(median), median, np.nan), "o-", color="0.45", label="median Ψ")
+    psi_axes.plot(iterations, np.where(np.isfinite(best), best, np.nan), "o-", color="#d81a14", label="best Ψ")
+    psi_axes.set_ylabel("Ψ (m)")
+    psi_axes.set_ylim(bottom=0)
+    psi_axes.legend(loc="upper right", frameon=False)
+    psi_axes.grid(alpha=0.3)
+    psi_axes.set_title("Fitness per iteration (Ψ = 0: standing)")
+    stand_axes.bar(iterations, standing, color="#1f4de9", width=0.7)
+    stand_axes.set_ylim(0, population)
+    stand_axes.set_ylabel(f"standing (of {population})")
+    stand_axes.set_xlabel("iteration")
+    stand_axes.grid(axis="y", alpha=0.3)
+    stand_axes.xaxis.get_major_locator().set_params(integer=True)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def write_fitness_plot(run_dir: Path) -> Path:
+    """Writes fitness.png into a finished run directory; returns its path."""
+    path = Path(run_dir) / "fitness.png"
+    write_atomic(path, fitness_plot(load_result(run_dir)["history"]))
+    return path
+
+
+def _data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _indices(indices: list[int]) -> str:
+    return ", ".join(str(i) for i in indices) or "–"
+
+
+def _psi(value) -> str:
+    return "∞ (diverged)" if value is None else f"{value:.4f}"
+
+
+def report_html(run_dir: Path) -> str:
+    """Returns the report page of a finished run directory (which holds result.json and
+    config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports)."""
+    run_dir = Path(run_dir)
+    result = load_result(run_dir)
+    history = result["history"]
+    population = result["population_size"]
+    e = html.escape
+    rows = "\n".join(
+        "<tr><td>{}</td><td class=best>{}</td><td class=cloned>{}</td><td class=elite>{}</td>"
+        "<td>{}</td><td>{}/{}</td></tr>".format(
+            row["iteration"],
+            row["best"],
+            _indices(row["cloned"]),
+            _indices(row["elite"]),
+            _psi(row["fitness"][row["best"] - 1]),
+            sum(bool(s) for s in row["standing"]),
+            population,
+        )
+        for row in history
+    )
+    verdict = (
+        f"every skeleton stands after {result['iterations']} iterations"
+        if result["success"]
+        else f"{result.get('standing_at_end', '?')} of {population} stand after {result['iterations']} iterations"
+    )
+    wall = result.get("timings", {}).get("wall_s")
+    facts = [
+        f"seed {result['seed']}",
+        f"{population} skeletons",
+        f"active bones {', '.join(str(b) for b in result.get('active_bones', []))}",
+        f"{result['evaluations']} evaluations",
+    ] + ([f"{wall:.1f} s"] if wall is not None else [])
+
+    def figure(name: str, alt: str, caption: str) -> str:
+        path = run_dir / name
+        if not path.is_file():
+            return f"<p class=missing>No {e(name)} in this run directory.</p>"
+        return f'<figure><img src="{_data_uri(path)}" alt="{e(alt)}"><figcaption>{caption}</figcaption></figure>'
+
+    if (run_dir / "run.mp4").is_file():
+        video = (
+            '<video controls preload="auto" src="run.mp4"></video>'
+            "<p class=note>The video is the file run.mp4 beside this page.</p>"
+        )
+    else:
+        video = (
+            "<p class=missing>The video is missing: run.mp4 was not rendered (no OpenGL, or --no-render). "
+            "Render it with <code>skelevo render RUN_DIR</code>.</p>"
+        )
+    exports = [f'<li><a href="{name}">{name}</a>: {e(what)}</li>' for name, what in EXPORTS.items()
+               if (run_dir / name).is_file()]
+    exports_html = f"<ul>{''.join(exports)}</ul>" if exports else "<p class=missing>No exports in this run directory.</p>"
+    config_path = run_dir / "config.toml"
+    config_text = config_path.read_text() if config_path.is_file() else "(no config.toml)"
+    legend = (
+        "<span class=best>red</span>: the best of the iteration; <span class=cloned>green</span>: replaced by "
+        "mutated clones of the best; <span class=elite>blue</span>: the elite, passed on unchanged. "
+        "Pale boxes: B1 (feet), B2 (hips), B3 (head)."
+    )
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>skelevo run: {e(run_dir.name)}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 1000px; margin: 2em auto; padding: 0 1em; color: #222; }}
+table {{ border-collapse: collapse; }}
+th, td {{ border-bottom: 1px solid #ddd; padding: 0.25em 0.8em; text-align: left; }}
+.best {{ color: #c81510; font-weight: bold; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
+img, video {{ max-width: 100%; }} figure {{ margin: 1em 0; }} .missing {{ color: #a00; }} .note {{ color: #666; }}
+pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
+</style>
+</head>
+<body>
+<h1>skelevo run {e(run_dir.name)}</h1>
+<p><strong>{e(verdict)}</strong>; {e('; '.join(facts))}.</p>
+<h2>Iterations (Table II)</h2>
+<table>
+<thead><tr><th>iteration</th><th>best</th><th>cloned + mutated</th><th>elite</th><th>best Ψ (m)</th>
+<th>standing</th></tr></thead>
+<tbody>
+{rows}
+</tbody>
+</table>
+<p>Skeletons are numbered 1 to {population}, left to right.</p>
+<h2>Fitness</h2>
+{figure("fitness.png", "best and median fitness per iteration, and how many stand", "Best and median Ψ per iteration, and how many skeletons stand.")}
+<h2>Video</h2>
+{video}
+<p>{legend}</p>
+<h2>Film strip (Fig. 3)</h2>
+{figure("filmstrip.png", "final poses of every skeleton, one row per iteration", "The final pose of every skeleton, one row per iteration. " + legend)}
+<h2>Exports</h2>
+{exports_html}
+<h2>Config</h2>
+<pre>{e(config_text)}</pre>
+</body>
+</html>
+"""
+
+
+def write_report(run_dir: Path) -> Path:
+    """Writes report.html into a finished run directory; returns its path."""
+    path = Path(run_dir) / "report.html"
+    write_atomic(path, report_html(run_dir).encode())
+    return path

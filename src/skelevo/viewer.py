@@ -1,0 +1,78 @@
+"""An interactive look at a run: one skeleton's motion in MuJoCo's viewer, over and over.
+
+The viewer (``mujoco.viewer``, GLFW) needs a display. Without one it is said in one line
+before any work: ``launch_passive`` would otherwise wait forever for a window that never
+opens.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from skelevo.errors import ConfigError
+from skelevo.replay import frames_at, open_run, replay
+
+FPS = 60.0  # frames per second of the playback, in real time
+
+
+class NoDisplay(ConfigError):
+    """No display for an interactive window."""
+
+
+def check_display() -> None:
+    """Raises NoDisplay unless a GLFW window can open here."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise NoDisplay("skelevo view needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
+                        "use skelevo render for a video")
+    try:
+        import glfw
+
+        if not glfw.init():
+            raise RuntimeError("glfw.init failed")
+        glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+        window = glfw.create_window(16, 16, "skelevo", None, None)
+        if not window:
+            raise RuntimeError("no OpenGL window")
+        glfw.destroy_window(window)
+    except Exception as exc:
+        raise NoDisplay(f"skelevo view cannot open a window on this display ({exc})") from None
+
+
+def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> None:
+    """Plays one skeleton's whole motion (lying, seated, rising, standing; default the best
+    of the last iteration) with its boxes B1-B3 until the window is closed."""
+    check_display()
+    import mujoco
+    import mujoco.viewer
+
+    motion = replay(run_dir, skeleton, iteration)
+    frames = frames_at(motion, FPS)
+    _, evaluator = open_run(run_dir)
+    with evaluator:
+        model, goal = evaluator.scene.model, evaluator.goal
+    data = mujoco.MjData(model)
+    with mujoco.viewer.launch_passive(model, data) as handle:
+        scn = handle.user_scn
+        for lower, upper in (goal.feet, goal.hips, goal.head):
+            mujoco.mjv_initGeom(
+                scn.geoms[scn.ngeom],
+                mujoco.mjtGeom.mjGEOM_BOX,
+                (upper - lower) / 2,
+                (upper + lower) / 2,
+                np.eye(3).ravel(),
+                np.array([0.95, 0.95, 0.9, 0.2], dtype=np.float32),
+            )
+            scn.ngeom += 1
+        frame = 0
+        while handle.is_running():
+            started = time.perf_counter()
+            with handle.lock():
+                data.qpos[:] = frames[frame]
+                mujoco.mj_forward(model, data)
+            handle.sync()
+            frame = (frame + 1) % len(frames)
+            time.sleep(max(0.0, 1.0 / FPS - (time.perf_counter() - started)))
