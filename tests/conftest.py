@@ -1,7 +1,19 @@
+import os
+
 import pytest
 
 from skelevo.config import load_config
 from skelevo.evaluator import Evaluator
+
+
+def require_tool(name: str, available: bool, how: str) -> None:
+    """Skips the test when an external tool is missing, with how to get it; fails
+    instead where SKELEVO_REQUIRE_TOOLS=1 (CI, whose .ci/run installs every tool)."""
+    if available:
+        return
+    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"{name} is missing but SKELEVO_REQUIRE_TOOLS=1: {how}")
+    pytest.skip(f"{name} is missing: {how}")
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,189 @@
+import json
+import os
+import subprocess
+import sys
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+from conftest import require_tool
+from PIL import Image
+
+from skelevo.cli import main
+from skelevo.render import NoOpenGL, probe_gl
+from skelevo.replay import replay_run
+
+from chromium import chromium, open_page
+from mp4 import read_mp4
+
+WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
+# Makes EGL find no driver at all, as on a machine without the Debian packages: the real
+# failure path, not a stand-in for it.
+NO_GL = {"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"}
+
+
+def _gl_available() -> bool:
+    try:
+        probe_gl()
+    except NoOpenGL:
+        return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """Two iterations of the default experiment with seed 0 (a skeleton stands at the first),
+    rendered small by `skelevo render`."""
+    require_tool("OpenGL", _gl_available(), "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+    out = tmp_path_factory.mktemp("render") / "run"
+    base = ["--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
+    assert main(["run", "--out", str(out), *base]) in (0, 1)
+    assert not (out / "run.mp4").exists()  # --no-render
+    assert main(["render", str(out), "--width", str(WIDTH), "--fps", str(FPS), "--threads", "2"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def clip_ends(run_dir):
+    """Index of the last video frame of each iteration, from the run's motions: each
+    iteration lasts until its slowest skeleton comes to rest, then holds its final poses."""
+    motions = replay_run(run_dir, FPS, threads=2)
+    lengths = [max(len(motions.motions[m]) for m in row) + round(HOLD * FPS) for row in motions.motion_of]
+    return np.cumsum(lengths) - 1
+
+
+def _history(run_dir):
+    return json.loads((run_dir / "result.json").read_text())["history"]
+
+
+def _video_frames(path) -> tuple[dict, list[np.ndarray]]:
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    width, height = meta["size"]
+    return meta, [np.frombuffer(f, np.uint8).reshape(height, width, 3) for f in reader]
+
+
+def _film_strip_rows(run_dir, iterations):
+    strip = np.asarray(Image.open(run_dir / "filmstrip.png").convert("RGB"))
+    assert strip.shape[0] % iterations == 0
+    return np.split(strip, iterations)
+
+
+def test_the_video_is_browser_playable_h264_with_a_frame_for_every_step_of_every_rise(run_dir, clip_ends):
+    mp4 = read_mp4((run_dir / "run.mp4").read_bytes())
+    assert mp4.codec == "avc1"  # H.264
+    assert mp4.top_level.index("moov") < mp4.top_level.index("mdat")  # faststart: plays while loading
+    expected = clip_ends[-1] + 1
+    assert mp4.samples == expected
+    meta, frames = _video_frames(run_dir / "run.mp4")
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert len(frames) == expected and mp4.width == WIDTH and meta["size"] == (WIDTH, mp4.height)
+    assert not list(run_dir.glob(".*tmp"))  # nothing half written left behind
+
+
+def test_the_film_strip_has_one_row_per_iteration_and_each_ends_that_iterations_video(run_dir, clip_ends):
+    history = _history(run_dir)
+    rows = _film_strip_rows(run_dir, len(history))
+    _, frames = _video_frames(run_dir / "run.mp4")
+    assert rows[0].shape == frames[0].shape  # a row is a frame of the video
+    for i, row in enumerate(rows):
+        difference = np.abs(frames[clip_ends[i]].astype(int) - row.astype(int)).mean()
+        assert difference < 6  # the same picture, but for the video's compression
+    # The iterations differ (a clone replaced a skeleton), and so do their rows.
+    assert np.abs(rows[0].astype(int) - rows[1].astype(int)).mean() > 0.5
+
+
+def _colour_masks(picture: np.ndarray) -> dict[str, np.ndarray]:
+    r, g, b = (picture[..., c].astype(int) for c in range(3))
+    return {
+        "red": (r > 110) & (r > 2 * g) & (r > 2 * b),
+        "green": (g > 90) & (g > 1.6 * r) & (g > 1.4 * b),
+        "blue": (b > 110) & (b > 2 * r) & (b > 1.3 * g),
+    }
+
+
+def test_the_film_strip_colours_the_best_red_the_cloned_green_and_the_elite_blue(run_dir):
+    history = _history(run_dir)
+    assert any(any(row["standing"]) for row in history)  # seed 0 has a skeleton standing: a real check
+    for row, picture in zip(history, _film_strip_rows(run_dir, len(history)), strict=True):
+        height, width = picture.shape[:2]
+        body = picture[int(0.12 * height) : int(0.9 * height)]  # between the text and the numbers
+        masks = _colour_masks(body)
+        n = len(row["skeletons"])
+        expected = {"red": [row["best"]], "green": row["cloned"], "blue": row["elite"]}
+        for colour, members in expected.items():
+            assert (masks[colour].sum() > 20) == bool(members), (row["iteration"], colour)
+        for k, record in enumerate(row["skeletons"]):
+            if not record["standing"]:
+                continue  # a fallen body may lie across its neighbour's place
+            colour = next(c for c, members in expected.items() if k + 1 in members)
+            slot = slice(round((k + 0.25) * width / n), round((k + 0.75) * width / n))
+            counts = {c: int(m[:, slot].sum()) for c, m in masks.items()}
+            assert max(counts, key=counts.get) == colour and counts[colour] > 30, (row["iteration"], k + 1, counts)
+
+
+def test_the_report_opens_in_chromium_without_errors_and_plays_the_video(run_dir):
+    require_tool("chromium", chromium() is not None, "apt-get install chromium")
+    text = (run_dir / "report.html").read_text()
+    assert "http://" not in text and "https://" not in text  # works offline: nothing from the network
+    history = _history(run_dir)
+    with open_page(run_dir / "report.html") as page:
+        video = page.evaluate(
+            """new Promise(resolve => {
+                const v = document.querySelector('video');
+                const done = () => resolve({ready: v.readyState, duration: v.duration, width: v.videoWidth,
+                                            error: v.error && v.error.code});
+                if (v.readyState >= 2) done();
+                else { v.addEventListener('loadeddata', done); v.addEventListener('error', done); }
+            })"""
+        )
+        images = page.evaluate("[...document.images].map(i => i.complete && i.naturalWidth > 0)")
+        table_rows = page.evaluate("document.querySelectorAll('tbody tr').length")
+        errors = page.errors
+    frames = read_mp4((run_dir / "run.mp4").read_bytes()).samples
+    assert video["error"] is None and video["ready"] >= 2  # its first frame is decoded and shown
+    assert video["width"] == WIDTH and video["duration"] == pytest.approx(frames / FPS, abs=0.11)
+    assert images == [True, True]  # the fitness plot and the film strip, embedded
+    assert table_rows == len(history)
+    assert errors == []
+
+
+def test_the_fitness_plot_is_a_picture(run_dir):
+    with Image.open(run_dir / "fitness.png") as plot:
+        assert plot.format == "PNG" and plot.width > 300 and plot.height > 200
+
+
+def _skelevo_without_gl(*argv):
+    return subprocess.run(
+        [sys.executable, "-m", "skelevo.cli", *argv],
+        env={**os.environ, **NO_GL},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_without_opengl_a_run_still_writes_its_results_plots_and_report_and_says_how_to_render(tmp_path):
+    out = tmp_path / "run"
+    done = _skelevo_without_gl("run", "--out", str(out), "--seed", "0", "--max-iterations", "1", "--threads", "2")
+    assert done.returncode in (0, 1), done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "MUJOCO_GL" in lines[0] and "libegl1" in lines[0], done.stderr
+    for name in ("result.json", "fitness.png", "report.html"):
+        assert (out / name).is_file()
+    assert not (out / "run.mp4").exists() and not (out / "filmstrip.png").exists()
+    assert "The video is missing" in (out / "report.html").read_text()
+
+    rendering = _skelevo_without_gl("render", str(out))
+    assert rendering.returncode == 2
+    assert len(rendering.stderr.strip().splitlines()) == 1 and "OpenGL" in rendering.stderr
+    assert "Traceback" not in rendering.stderr + done.stderr
+    assert not (out / "run.mp4").exists()
+
+
+def test_view_without_a_display_says_so_in_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "display" in err[0]
