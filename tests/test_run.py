@@ -13,7 +13,7 @@ from skelevo.skeleton import load_skeleton
 
 def _run(tmp_path, name, *extra):
     out = tmp_path / name
-    status = main(["run", "--out", str(out), "--threads", "2", *extra])
+    status = main(["run", "--out", str(out), "--threads", "2", "--no-render", *extra])
     return status, json.loads((out / "result.json").read_text()), out
 
 
@@ -64,7 +64,8 @@ def test_the_same_seed_and_config_give_the_same_result(short_run, tmp_path):
 
 def test_one_thread_gives_the_same_result_as_two(short_run, tmp_path):
     _, result, out = short_run
-    status = main(["run", "--out", str(tmp_path / "one"), "--threads", "1", "--seed", "3", "--max-iterations", "2"])
+    argv = ["--threads", "1", "--seed", "3", "--max-iterations", "2", "--no-render"]
+    status = main(["run", "--out", str(tmp_path / "one"), *argv])
     single = json.loads((tmp_path / "one" / "result.json").read_text())
     assert status in (0, 1)
     assert single["history"] == result["history"] and single["best"] == result["best"]
