@@ -6,15 +6,14 @@ import sys
 import imageio_ffmpeg
 import numpy as np
 import pytest
+from chromium import chromium, open_page
 from conftest import require_tool
+from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
 from skelevo.render import NoOpenGL, probe_gl
 from skelevo.replay import replay_run
-
-from chromium import chromium, open_page
-from mp4 import read_mp4
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 # Makes EGL find no driver at all, as on a machine without the Debian packages: the real

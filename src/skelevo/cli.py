@@ -72,8 +72,8 @@ def _parser() -> argparse.ArgumentParser:
 
     rd = sub.add_parser("render", help="write run.mp4, filmstrip.png, fitness.png and report.html of a run")
     rd.add_argument("run_dir")
-    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (height follows; default 960)")
-    rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20); the motion plays in real time")
+    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (default 960; height follows)")
+    rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20), motion in real time")
     rd.add_argument("--threads", type=_positive_int, help="native threads for the re-simulation")
 
     vw = sub.add_parser("view", help="replay one skeleton of a run in MuJoCo's interactive viewer")

@@ -131,9 +131,9 @@ def report_html(run_dir: Path) -> str:
             "<p class=missing>The video is missing: run.mp4 was not rendered (no OpenGL, or --no-render). "
             "Render it with <code>skelevo render RUN_DIR</code>.</p>"
         )
-    exports = [f'<li><a href="{name}">{name}</a>: {e(what)}</li>' for name, what in EXPORTS.items()
-               if (run_dir / name).is_file()]
-    exports_html = f"<ul>{''.join(exports)}</ul>" if exports else "<p class=missing>No exports in this run directory.</p>"
+    present = [(name, what) for name, what in EXPORTS.items() if (run_dir / name).is_file()]
+    exports = "".join(f'<li><a href="{name}">{name}</a>: {e(what)}</li>' for name, what in present)
+    exports_html = f"<ul>{exports}</ul>" if exports else "<p class=missing>No exports in this run directory.</p>"
     config_path = run_dir / "config.toml"
     config_text = config_path.read_text() if config_path.is_file() else "(no config.toml)"
     legend = (
@@ -141,6 +141,8 @@ def report_html(run_dir: Path) -> str:
         "mutated clones of the best; <span class=elite>blue</span>: the elite, passed on unchanged. "
         "Pale boxes: B1 (feet), B2 (hips), B3 (head)."
     )
+    plot_caption = "Best and median Ψ per iteration, and how many skeletons stand."
+    strip_caption = "The final pose of every skeleton, one row per iteration, coloured as in the video."
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -157,7 +159,7 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 </head>
 <body>
 <h1>skelevo run {e(run_dir.name)}</h1>
-<p><strong>{e(verdict)}</strong>; {e('; '.join(facts))}.</p>
+<p><strong>{e(verdict)}</strong>; {e("; ".join(facts))}.</p>
 <h2>Iterations (Table II)</h2>
 <table>
 <thead><tr><th>iteration</th><th>best</th><th>cloned + mutated</th><th>elite</th><th>best Ψ (m)</th>
@@ -168,12 +170,12 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 </table>
 <p>Skeletons are numbered 1 to {population}, left to right.</p>
 <h2>Fitness</h2>
-{figure("fitness.png", "best and median fitness per iteration, and how many stand", "Best and median Ψ per iteration, and how many skeletons stand.")}
+{figure("fitness.png", "best and median fitness per iteration, and how many stand", plot_caption)}
 <h2>Video</h2>
 {video}
 <p>{legend}</p>
 <h2>Film strip (Fig. 3)</h2>
-{figure("filmstrip.png", "final poses of every skeleton, one row per iteration", "The final pose of every skeleton, one row per iteration. " + legend)}
+{figure("filmstrip.png", "final poses of every skeleton, one row per iteration", strip_caption)}
 <h2>Exports</h2>
 {exports_html}
 <h2>Config</h2>

@@ -26,8 +26,9 @@ class NoDisplay(ConfigError):
 def check_display() -> None:
     """Raises NoDisplay unless a GLFW window can open here."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise NoDisplay("skelevo view needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
-                        "use skelevo render for a video")
+        raise NoDisplay(
+            "skelevo view needs a display (DISPLAY or WAYLAND_DISPLAY is not set); use skelevo render for a video"
+        )
     try:
         import glfw
 
