@@ -57,6 +57,8 @@ def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = Non
         model, goal = evaluator.scene.model, evaluator.goal
     data = mujoco.MjData(model)
     with mujoco.viewer.launch_passive(model, data) as handle:
+        handle.cam.lookat[:] = [goal.origin[0], goal.origin[1], 0.8]  # the body, from the front left
+        handle.cam.distance, handle.cam.azimuth, handle.cam.elevation = 4.0, 150.0, -15.0
         scn = handle.user_scn
         for lower, upper in (goal.feet, goal.hips, goal.head):
             mujoco.mjv_initGeom(
