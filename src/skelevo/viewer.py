@@ -26,9 +26,7 @@ class NoDisplay(ConfigError):
 def check_display() -> None:
     """Raises NoDisplay unless a GLFW window can open here."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise NoDisplay(
-            "skelevo view needs a display (DISPLAY or WAYLAND_DISPLAY is not set); use skelevo render for a video"
-        )
+        raise NoDisplay("no display (DISPLAY and WAYLAND_DISPLAY are unset): the viewer needs one; `render` makes a video")
     try:
         import glfw
 
@@ -40,7 +38,7 @@ def check_display() -> None:
             raise RuntimeError("no OpenGL window")
         glfw.destroy_window(window)
     except Exception as exc:
-        raise NoDisplay(f"skelevo view cannot open a window on this display ({exc})") from None
+        raise NoDisplay(f"cannot open a window on this display ({exc})") from None
 
 
 def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> None:
