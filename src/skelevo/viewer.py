@@ -26,7 +26,7 @@ class NoDisplay(ConfigError):
 def check_display() -> None:
     """Raises NoDisplay unless a GLFW window can open here."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise NoDisplay("no display (DISPLAY and WAYLAND_DISPLAY are unset): the viewer needs one; `render` makes a video")
+        raise NoDisplay("no display (DISPLAY and WAYLAND_DISPLAY are unset); skelevo render makes a video instead")
     try:
         import glfw
 
