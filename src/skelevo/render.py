@@ -280,8 +280,7 @@ def render_run(
     width: px of the video (its height follows from the population). fps: frames per
     second of the video, which plays the motion in real time. hold: seconds each
     iteration's final poses stay on screen. threads: for the re-simulation (default: the
-    run's config). Raises NoOpenGL before any simulation or file
-    when there is no OpenGL.
+    run's config). Raises NoOpenGL before any simulation or file when there is no OpenGL.
     """
     import imageio_ffmpeg
 

@@ -24,7 +24,7 @@ from skelevo.results import write_atomic
 EXPORTS = {"best.bvh": "BVH motion of the best skeleton", "best.glb": "glTF (binary) of the best skeleton"}
 
 
-def _finite(values: list) -> np.ndarray:
+def _psi_values(values: list) -> np.ndarray:
     """Returns the values as floats, None (a diverged skeleton in result.json) as inf."""
     return np.array([math.inf if v is None else v for v in values], dtype=float)
 
@@ -35,7 +35,7 @@ def fitness_plot(history: list[dict]) -> bytes:
     from matplotlib.figure import Figure
 
     iterations = [row["iteration"] for row in history]
-    fitness = [_finite(row["fitness"]) for row in history]
+    fitness = [_psi_values(row["fitness"]) for row in history]
     best = [f.min() for f in fitness]
     median = [float(np.median(f)) for f in fitness]
     standing = [sum(bool(s) for s in row["standing"]) for row in history]
