@@ -27,18 +27,22 @@ def check_display() -> None:
     """Raises NoDisplay unless a GLFW window can open here."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise NoDisplay("no display (DISPLAY and WAYLAND_DISPLAY are unset); skelevo render makes a video instead")
-    try:
-        import glfw
+    import glfw
 
-        if not glfw.init():
-            raise RuntimeError("glfw.init failed")
-        glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
-        window = glfw.create_window(16, 16, "skelevo", None, None)
+    reporting, glfw.ERROR_REPORTING = glfw.ERROR_REPORTING, "ignore"  # asked for below, not warned
+    try:
+        window = None
+        if glfw.init():
+            glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+            window = glfw.create_window(16, 16, "skelevo", None, None)
         if not window:
-            raise RuntimeError("no OpenGL window")
+            _, description = glfw.get_error()
+            reason = description.decode(errors="replace") if description else "GLFW could not open a window"
+            raise NoDisplay(f"cannot open a window on this display ({reason})")
         glfw.destroy_window(window)
-    except Exception as exc:
-        raise NoDisplay(f"cannot open a window on this display ({exc})") from None
+        glfw.default_window_hints()  # the viewer's own window is to be seen
+    finally:
+        glfw.ERROR_REPORTING = reporting
 
 
 def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> None:
