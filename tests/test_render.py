@@ -68,7 +68,7 @@ def _film_strip_rows(run_dir, iterations):
     return np.split(strip, iterations)
 
 
-def test_the_video_is_browser_playable_h264_with_a_frame_for_every_step_of_every_rise(run_dir, clip_ends):
+def test_the_video_is_browser_playable_h264_showing_each_iteration_until_its_slowest_skeleton_rests(run_dir, clip_ends):
     mp4 = read_mp4((run_dir / "run.mp4").read_bytes())
     assert mp4.codec == "avc1"  # H.264
     assert mp4.top_level.index("moov") < mp4.top_level.index("mdat")  # faststart: plays while loading
