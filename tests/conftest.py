@@ -6,6 +6,16 @@ from skelevo.config import load_config
 from skelevo.evaluator import Evaluator
 
 
+def require_tool(name: str, available: bool, how: str) -> None:
+    """Skips the test when an external tool is missing, with how to get it; fails
+    instead where SKELEVO_REQUIRE_TOOLS=1 (CI, whose .ci/run installs every tool)."""
+    if available:
+        return
+    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"{name} is missing but SKELEVO_REQUIRE_TOOLS=1: {how}")
+    pytest.skip(f"{name} is missing: {how}")
+
+
 @pytest.fixture(scope="session")
 def config():
     """The shipped default experiment."""
@@ -16,14 +26,3 @@ def config():
 def evaluator(config):
     with Evaluator(config, threads=2) as ev:
         yield ev
-
-
-def require_tool(name: str, available: bool, how: str) -> None:
-    """Skips the calling test when an external tool is missing, saying how to get it;
-    with SKELEVO_REQUIRE_TOOLS=1 (set by .ci/run, which installs them) it fails instead."""
-    if available:
-        return
-    message = f"{name} is not installed ({how})"
-    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
-        pytest.fail(f"SKELEVO_REQUIRE_TOOLS=1 but {message}")
-    pytest.skip(message)

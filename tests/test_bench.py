@@ -31,7 +31,7 @@ def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(
     assert record["command"].startswith("skelevo bench reproduce --seeds 0:2")
 
     run_dir = tmp_path / "plain"
-    main(["run", "--seed", "1", "--threads", "1", "--out", str(run_dir)])
+    main(["run", "--seed", "1", "--threads", "1", "--no-render", "--no-export", "--out", str(run_dir)])
     plain = json.loads((run_dir / "result.json").read_text())
     assert (plain["iterations"], plain["evaluations"]) == (
         res["per_run"][1]["iterations"],

@@ -69,7 +69,18 @@ def pair_run(tmp_path_factory):
     config.write_text("[evolution]\npopulation = 2\nmax_iterations = 1\n")
     (root / "run" / "best.glb").mkdir(parents=True)
     done = subprocess.run(
-        [sys.executable, "-m", "skelevo.cli", "run", "--config", str(config), "--out", str(root / "run"), "--force"],
+        [
+            sys.executable,
+            "-m",
+            "skelevo.cli",
+            "run",
+            "--config",
+            str(config),
+            "--out",
+            str(root / "run"),
+            "--force",
+            "--no-render",
+        ],
         capture_output=True,
         text=True,
         timeout=300,

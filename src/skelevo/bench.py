@@ -324,13 +324,14 @@ def throughput_markdown(rows: list[dict]) -> str:
 
 
 def run_command(repetitions: int, extra_args: list[str]) -> dict:
-    """Returns wall time and peak resident memory of ``skelevo run`` in fresh processes
-    (the interpreter's start and imports included), ``repetitions`` times."""
+    """Returns wall time and peak resident memory of ``skelevo run --no-render
+    --no-export`` in fresh processes (the interpreter's start and imports included),
+    ``repetitions`` times: the experiment alone, as the benchmark target asks."""
     walls, peaks, exits = [], [], []
     with tempfile.TemporaryDirectory(prefix="skelevo-bench-") as tmp:
         for i in range(repetitions):
             out = Path(tmp) / f"run{i}"
-            cmd = [sys.executable, "-m", "skelevo", "run", "--out", str(out), *extra_args]
+            cmd = [sys.executable, "-m", "skelevo", "run", "--out", str(out), "--no-render", "--no-export", *extra_args]
             before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
             t = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -352,7 +353,7 @@ def run_command(repetitions: int, extra_args: list[str]) -> dict:
 
 def run_markdown(res: dict) -> str:
     rows = [
-        ("command", "`" + " ".join(["skelevo", "run", *res["args"]]) + "`"),
+        ("command", "`" + " ".join(["skelevo", "run", "--no-render", "--no-export", *res["args"]]) + "`"),
         (f"wall time, median of {res['repetitions']}", f"{res['wall_s_median']:.2f} s"),
         ("wall times", ", ".join(f"{w:.2f}" for w in res["wall_s"]) + " s"),
         ("peak resident memory", f"{res['peak_rss_mib']:.0f} MiB"),

@@ -1,4 +1,5 @@
-"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``export``.
+"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``export``,
+``render``, ``view``, ``bench``.
 
 Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
 without that (result.json is still written), 2 for bad input (one line, no traceback),
@@ -53,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
     run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
+    run.add_argument("--no-export", action="store_true", help="skip best.bvh and best.glb")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -78,6 +81,16 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument(
         "--population", action="store_true", help="instead: every skeleton of the iteration, side by side, as one .glb"
     )
+    rd = sub.add_parser("render", help="write run.mp4, filmstrip.png, fitness.png and report.html of a run")
+    rd.add_argument("run_dir")
+    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (default 960; height follows)")
+    rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20), motion in real time")
+    rd.add_argument("--threads", type=_positive_int, help="native threads for the re-simulation")
+
+    vw = sub.add_parser("view", help="replay one skeleton of a run in MuJoCo's interactive viewer")
+    vw.add_argument("run_dir")
+    vw.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    vw.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
 
     bench = sub.add_parser("bench", help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run")
     bench.add_argument("suite", choices=BENCH_SUITES, metavar="SUITE", help=", ".join(BENCH_SUITES))
@@ -197,7 +210,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         },
     )
     write_json(out / "result.json", record)
-    _export_after_run(out)
+    if not args.no_export:
+        _export_after_run(out)
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
     print(
@@ -205,7 +219,55 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{wall:.1f} s; wrote {out / 'result.json'}",
         flush=True,
     )
+    if not args.no_render:
+        from skelevo.render import FPS, WIDTH, NoOpenGL
+
+        try:
+            _render(out, width=WIDTH, fps=FPS, threads=config.threads)
+        except NoOpenGL as exc:
+            print(f"skelevo: no video or film strip: {exc}", file=sys.stderr, flush=True)
+    _report(out)
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
+
+
+def _render(run_dir: Path, width: int, fps: float, threads: int | None) -> None:
+    from skelevo.render import render_run
+
+    rendered = render_run(run_dir, width=width, fps=fps, threads=threads)
+    print(
+        f"skelevo: wrote {run_dir / 'run.mp4'} ({sum(rendered.frames_per_iteration)} frames, "
+        f"{rendered.width}x{rendered.height}, {rendered.fps:g} fps) and {run_dir / 'filmstrip.png'} "
+        f"in {rendered.seconds:.1f} s",
+        flush=True,
+    )
+
+
+def _report(run_dir: Path) -> None:
+    from skelevo.report import write_fitness_plot, write_report
+
+    write_fitness_plot(run_dir)
+    print(f"skelevo: wrote {run_dir / 'fitness.png'} and {write_report(run_dir)}", flush=True)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from skelevo.replay import load_result
+
+    if not 1.0 <= args.fps <= 120.0:
+        raise ConfigError(f"--fps: expected 1..120, found {args.fps:g}")
+    if not 64 <= args.width <= 3840:
+        raise ConfigError(f"--width: expected 64..3840 px, found {args.width}")
+    run_dir = Path(args.run_dir)
+    load_result(run_dir)  # a finished run directory, before any work
+    _render(run_dir, width=args.width, fps=args.fps, threads=args.threads)
+    _report(run_dir)
+    return EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from skelevo.viewer import view
+
+    view(Path(args.run_dir), args.skeleton, args.iteration)
+    return EXIT_OK
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -355,6 +417,8 @@ def main(argv: list[str] | None = None) -> int:
             "replay": cmd_replay,
             "export": cmd_export,
             "bench": cmd_bench,
+            "render": cmd_render,
+            "view": cmd_view,
         }
         return commands[args.command](args)
     except ConfigError as exc:
