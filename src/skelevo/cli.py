@@ -20,7 +20,6 @@ import numpy as np
 from skelevo import __version__
 from skelevo.config import Config, default_config_text, load_config, with_overrides
 from skelevo.errors import ConfigError
-from skelevo.skeleton import skeleton_text
 
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -51,7 +50,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
-    run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
+    run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -89,16 +89,19 @@ def _evaluator(args: argparse.Namespace, config: Config):
         raise ConfigError(f"{args.config or 'default config'}: {exc}") from None
 
 
-def _run_dir(args: argparse.Namespace, config: Config) -> Path:
-    if args.out:
-        out = Path(args.out)
-    else:
-        out = Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not args.force:
-        raise ConfigError(f"--out {out}: directory is not empty (use --force to write into it)")
-    return out
+def _run_setup(args: argparse.Namespace) -> tuple[Config, Path, bool]:
+    """Returns the config, the run directory and whether the run there is resumed."""
+    from skelevo import rundir
+
+    if args.resume:
+        given = [f"--{k.replace('_', '-')}" for k in ("config", "seed", "max_iterations", "out") if getattr(args, k)]
+        if given:
+            raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
+        out = Path(args.resume)
+        return rundir.stored_config(out, args.threads), out, True
+    config = _config(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
+    return config, out, rundir.choose(out, config, args.force)
 
 
 def _machine() -> dict:
@@ -124,46 +127,61 @@ def _make_dir(out: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from skelevo.evolution import evolve
-    from skelevo.results import (
-        TABLE_HEADER,
-        print_row,
-        result_record,
-        write_atomic,
-        write_json,
-        write_npy,
-    )
+    from skelevo import rundir
+    from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+    from skelevo.evolution import evolve, replay
+    from skelevo.optimizers import make_optimizer
+    from skelevo.results import TABLE_HEADER, print_row, result_record, write_json
 
-    config = _config(args)
-    out = _run_dir(args, config)
+    config, out, resuming = _run_setup(args)
     started = time.perf_counter()
-    with _evaluator(args, config) as evaluator:  # bad bones or poses fail here, before any file
+    with rundir.interrupts_as_keyboard_interrupt(), _evaluator(args, config) as evaluator:
+        scene = evaluator.scene  # bad bones or poses fail above, before any file
+        optimizer = make_optimizer("paper", scene.plan, config.evolution, np.random.default_rng(config.seed))
+        checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
-        scene = evaluator.scene
-        write_atomic(out / "config.toml", config.to_toml().encode())
-        write_atomic(out / "skeleton.toml", skeleton_text(config.skeleton).encode())
-        write_npy(out / "seated_state.npy", scene.seated_state)
+        rundir.start(out, config, scene.seated_state, resuming)
+        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+
+        def timings() -> dict:
+            return {
+                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.simulator.steps_simulated,
+                "resumes": earlier["resumes"] + 1,
+            }
+
+        saved = [checkpoint.iteration if checkpoint else 0]  # the last iteration on disk
+
+        def on_iteration(row, so_far) -> None:
+            save_checkpoint(out, config, optimizer, so_far, timings())
+            saved[0] = row.iteration
+            print_row(row, sys.stdout)
+
         print(
             f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
             f"active bones {list(scene.plan.bones)}, run directory {out}",
             flush=True,
         )
-        print(TABLE_HEADER, flush=True)
-        result = evolve(
-            evaluator,
-            scene.plan,
-            config.evolution,
-            np.random.default_rng(config.seed),
-            on_iteration=lambda row: print_row(row, sys.stdout),
-        )
-        steps = evaluator.simulator.steps_simulated
-    wall = time.perf_counter() - started
+        try:
+            so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
+            if checkpoint:
+                checkpoint.check_replay(optimizer, so_far)
+                print(f"skelevo: resuming after iteration {so_far.iterations} ({out / CHECKPOINT})", flush=True)
+            print(TABLE_HEADER, flush=True)
+            for row in so_far.history:
+                print_row(row, sys.stdout)
+            result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
+        except KeyboardInterrupt:
+            hint = rundir.resume_hint(out)
+            print(f"skelevo: interrupted; iteration {saved[0]} is saved; resume with: {hint}", file=sys.stderr)
+            return EXIT_INTERRUPTED
     record = result_record(
         config,
         scene.plan,
         result,
         {
-            "timings": {"wall_s": wall, "simulated_steps": steps},
+            "optimizer": optimizer.name,
+            "timings": timings(),
             "machine": _machine(),
             "replay": {
                 "config": "config.toml",
@@ -175,10 +193,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         },
     )
     write_json(out / "result.json", record)
+    wall = record["timings"]["wall_s"]
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
+    diverged = f", {result.diverged} diverged" if result.diverged else ""
     print(
-        f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations, "
+        f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations{diverged}, "
         f"{wall:.1f} s; wrote {out / 'result.json'}",
         flush=True,
     )
@@ -186,7 +206,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.evolution import PER_SKELETON
+    from skelevo.optimizers import PER_SKELETON
     from skelevo.results import check_writable_file, skeleton_record, wilson_interval, write_json
 
     config = _config(args)

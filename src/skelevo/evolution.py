@@ -1,117 +1,99 @@
-"""§IV-V: the evolution loop. Evaluate, rank, keep the best, clone it over the worst,
-mutate the clones, repeat until every skeleton stands or the iteration limit.
+"""The evolution loop: ask the optimizer for genomes, evaluate them, tell it the records,
+one iteration at a time, until every skeleton stands or the iteration limit.
 
-Reading of Table II (documented in docs/method.md): at iteration nu the population is
-evaluated and ranked; the best passes unchanged; the ``clones_count(nu)`` worst (1, 1,
-2, 3, ... growing with nu) are replaced by clones of the best and mutated; the rest are
-the elite and pass unchanged. With ``protect_standing`` a skeleton that already stands
-is never replaced, so the population only gains standing skeletons. Individuals whose
-forces did not change are never simulated again: the simulation is deterministic.
+The loop keeps the whole ask/tell history (``EvolutionResult.steps``). An optimizer is a
+deterministic function of its seed and of what it was told, so that history is all a run
+needs to resume: it is replayed without simulating, checking
+that the optimizer asks for exactly the stored genomes (``replay``), and carries on. A resumed run
+gives the same result as one that was never interrupted.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from skelevo.config import EvolutionConfig
+from skelevo.errors import ConfigError
 from skelevo.fitness import Fitness
-from skelevo.impulses import ImpulsePlan
-from skelevo.operators import choose_replaced, clip, clone, clones_count, mutate, rank
+from skelevo.optimizers import PER_SKELETON, Iteration, Optimizer, Records
 
-PER_SKELETON = ("psi", "standing", "settled", "diverged", "peak_com", "peak_foot_lift", "impulse_bw")
+__all__ = ["PER_SKELETON", "EvolutionResult", "Iteration", "Step", "evolve", "replay"]
 
 
-@dataclass
-class Iteration:
-    """One row of Table II plus every skeleton's fitness. Indices are 0-based here."""
+@dataclass(frozen=True)
+class Step:
+    """One ask/tell exchange: the genomes asked (k x n_active, N·s) and their records."""
 
-    iteration: int
-    best: int
-    cloned: list[int]
-    elite: list[int]
-    skeletons: dict[str, np.ndarray]  # PER_SKELETON name -> (eta,)
-    reasons: list[str]
-    forces: np.ndarray  # (eta x n_active) N·s, the genomes evaluated at this iteration
-
-    @property
-    def fitness(self) -> np.ndarray:
-        """Returns Psi of every skeleton, (eta,)."""
-        return self.skeletons["psi"]
-
-    @property
-    def standing(self) -> np.ndarray:
-        """Returns whether each skeleton stands, (eta,) bool."""
-        return self.skeletons["standing"]
+    genomes: np.ndarray
+    records: Records
 
 
 @dataclass
 class EvolutionResult:
     success: bool
     history: list[Iteration] = field(default_factory=list)
-    evaluations: int = 0
+    steps: list[Step] = field(default_factory=list)
 
     @property
     def iterations(self) -> int:
         return len(self.history)
 
+    @property
+    def evaluations(self) -> int:
+        """Returns how many genomes were simulated in the whole run."""
+        return sum(len(step.genomes) for step in self.steps)
+
+    @property
+    def diverged(self) -> int:
+        """Returns how many of those simulations diverged (infinite fitness)."""
+        return sum(row.diverged for row in self.history)
+
+
+def _empty_records() -> Records:
+    return Records({k: np.array([]) for k in PER_SKELETON}, [])
+
+
+def replay(optimizer: Optimizer, steps: Sequence[Step]) -> EvolutionResult:
+    """Returns the run so far rebuilt from the steps of an earlier run with the same
+    optimizer and seed, without simulating; leaves the optimizer where that run was.
+
+    Raises ConfigError if the optimizer asks for other genomes than the stored ones.
+    """
+    result = EvolutionResult(success=False)
+    for number, stored in enumerate(steps, 1):
+        if optimizer.finished:
+            raise ConfigError(f"the checkpoint goes on after the run ended, at iteration {number}")
+        asked = optimizer.ask()
+        if asked.shape != stored.genomes.shape or not np.array_equal(asked, stored.genomes):
+            raise ConfigError(f"iteration {number} of the checkpoint is not what this optimizer asks (changed code?)")
+        result.history.append(optimizer.tell(stored.records))
+        result.steps.append(stored)
+    result.success = optimizer.success
+    return result
+
 
 def evolve(
     evaluate: Callable[[np.ndarray], Fitness],
-    plan: ImpulsePlan,
-    config: EvolutionConfig,
-    rng: np.random.Generator,
-    on_iteration: Callable[[Iteration], None] | None = None,
+    optimizer: Optimizer,
+    on_iteration: Callable[[Iteration, EvolutionResult], None] | None = None,
+    resume: EvolutionResult | None = None,
 ) -> EvolutionResult:
-    """Returns the history of an evolution of ``config.population`` skeletons.
+    """Returns the history of a run of ``optimizer`` over ``evaluate``.
 
-    evaluate: genomes (n x n_active, N·s) -> Fitness of each. rng: the only source of
-    randomness (initial population, mutation noise).
+    evaluate: genomes (n x n_active, N·s) -> Fitness of each. on_iteration: called after
+    each new iteration with its row and the run so far (to print it, to checkpoint it).
+    resume: the run so far, from ``replay``, to continue.
     """
-    eta = config.population
-    width = plan.beta - plan.alpha
-    population = plan.sample(rng, eta)
-    first = evaluate(population)
-    metrics = {k: np.array(getattr(first, k)) for k in PER_SKELETON}
-    reasons = [first.reason(i) for i in range(eta)]
-    result = EvolutionResult(success=False, evaluations=eta)
-
-    for nu in range(1, config.max_iterations + 1):
-        fitness, standing = metrics["psi"], metrics["standing"]
-        order = rank(fitness)
-        best = int(order[0])
-        done = bool(standing.all())
-        if done or nu == config.max_iterations:
-            replaced = np.array([], dtype=int)
-        else:
-            count = clones_count(nu, eta, config.clones_per_iteration)
-            replaced = choose_replaced(order, standing, count, config.protect_standing)
-        row = Iteration(
-            iteration=nu,
-            best=best,
-            cloned=[int(i) for i in replaced],
-            elite=[i for i in range(eta) if i != best and i not in set(replaced.tolist())],
-            skeletons={k: v.copy() for k, v in metrics.items()},
-            reasons=list(reasons),
-            forces=population.copy(),
-        )
+    result = resume if resume is not None else EvolutionResult(success=False)
+    while not optimizer.finished:
+        genomes = optimizer.ask()
+        records = Records.of(evaluate(genomes)) if len(genomes) else _empty_records()
+        row = optimizer.tell(records)
         result.history.append(row)
+        result.steps.append(Step(genomes, records))
         if on_iteration is not None:
-            on_iteration(row)
-        if done:
-            result.success = True
-            break
-        if len(replaced) == 0:
-            continue
-        sigma = (config.sigma if standing[best] else config.search_sigma) * width
-        population = clone(population, best, replaced)
-        population[replaced] = clip(mutate(rng, population[replaced], sigma), plan.alpha, plan.beta)
-        fresh = evaluate(population[replaced])
-        result.evaluations += len(replaced)
-        for k in PER_SKELETON:
-            metrics[k][replaced] = getattr(fresh, k)
-        for j, i in enumerate(replaced):
-            reasons[i] = fresh.reason(j)
+            on_iteration(row, result)
+    result.success = optimizer.success
     return result

@@ -1,7 +1,8 @@
 """Results a person can look at: the live iteration table and the run directory's files.
 
 Files are written atomically (temporary file in the same directory, fsync, rename), so
-an interrupted run never leaves a half-written file.
+an interrupted run never leaves a half-written file; Ctrl-C or SIGTERM during a write
+takes effect once the write is complete.
 """
 
 from __future__ import annotations
@@ -10,7 +11,10 @@ import io
 import json
 import math
 import os
+import signal
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -21,21 +25,37 @@ from skelevo.errors import ConfigError
 from skelevo.evolution import EvolutionResult, Iteration
 from skelevo.impulses import ImpulsePlan
 
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Holds Ctrl-C and SIGTERM until the block ends (they are delivered then)."""
+    if not hasattr(signal, "pthread_sigmask"):  # not on every platform; the rename is still atomic
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Writes data to path so that path holds either the old or the whole new content."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; results are for reading
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with _signals_deferred():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; results are for reading
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
 
 def _umask() -> int:
@@ -105,6 +125,8 @@ def iteration_record(row: Iteration) -> dict:
     """Returns one history entry of result.json (skeleton indices 1-based, as in the paper)."""
     return {
         "iteration": row.iteration,
+        "evaluations": row.evaluations,
+        "diverged": row.diverged,
         "best": row.best + 1,
         "cloned": _one_based(row.cloned),
         "elite": _one_based(row.elite),
@@ -134,6 +156,7 @@ def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, ex
         "success": result.success,
         "iterations": result.iterations,
         "evaluations": result.evaluations,
+        "diverged_evaluations": result.diverged,
         "seed": config.seed,
         "population_size": config.evolution.population,
         "active_bones": list(plan.bones),
@@ -150,7 +173,9 @@ def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, ex
     }
 
 
-TABLE_HEADER = f"{'iter':>4}  {'best':>4}  {'cloned + mutated':<28}  {'elite':<28}  {'best Psi':>9}  {'standing':>8}"
+TABLE_HEADER = (
+    f"{'iter':>4}  {'best':>4}  {'cloned + mutated':<28}  {'elite':<28}  {'best Psi':>9}  {'standing':>8}  diverged"
+)
 
 
 def _indices(indices: list[int]) -> str:
@@ -159,12 +184,13 @@ def _indices(indices: list[int]) -> str:
 
 
 def print_row(row: Iteration, out: TextIO) -> None:
-    """Prints one row of the live iteration table (Table II, plus best Psi and standing)."""
+    """Prints one row of the live iteration table (Table II, plus best Psi, how many stand,
+    and how many of this iteration's simulations diverged)."""
     best_psi = row.fitness[row.best]
     psi_text = f"{best_psi:9.4f}" if math.isfinite(best_psi) else f"{'inf':>9}"
     print(
         f"{row.iteration:>4}  {row.best + 1:>4}  {_indices(row.cloned):<28}  {_indices(row.elite):<28}  "
-        f"{psi_text}  {int(row.standing.sum()):>4}/{len(row.standing):<3}",
+        f"{psi_text}  {int(row.standing.sum()):>4}/{len(row.standing):<3}  {row.diverged:>8}",
         file=out,
         flush=True,
     )

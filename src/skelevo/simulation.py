@@ -99,6 +99,7 @@ class Simulator:
     """Runs batches of genomes through the scene with a persistent native thread pool."""
 
     def __init__(self, scene: Scene, threads: int = 0):
+        _quiet_mujoco_log()
         self.scene = scene
         self.threads = threads if threads > 0 else (os.cpu_count() or 1)
         self._datas = [mujoco.MjData(scene.model) for _ in range(self.threads)]
@@ -197,6 +198,20 @@ class Simulator:
             diverged=diverged,
             trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
         )
+
+
+def _quiet_mujoco_log() -> None:
+    """Turns off MuJoCo's warning log (console and MUJOCO_LOG.TXT in the working directory).
+
+    MuJoCo answers an unstable simulation (NaN, infinite or huge acceleration, velocity
+    or position) by warning and resetting that skeleton's data, which sets its time back
+    to 0; ``Simulator.run`` detects exactly that per skeleton (its time stops matching
+    the steps taken), as well as any non-finite state, and the results report it.
+    """
+    log = mujoco.MjLogConfig.get()
+    log.logto_console = False
+    log.logto_file = False
+    log.set()
 
 
 def make_scene(config: Config) -> Scene:

@@ -1,0 +1,128 @@
+"""The run directory's lifecycle: start a new run, continue an interrupted one, never
+overwrite anything silently.
+
+A run directory holds ``config.toml``, ``skeleton.toml``, ``seated_state.npy``, the
+checkpoint of the last finished iteration (``checkpoint.json``) and, once the run is
+over, ``result.json``. Every file is written atomically, so a run killed at any moment
+(even ``kill -9``) leaves at worst a stray temporary file, which is removed on resume.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from skelevo.config import Config, load_config
+from skelevo.errors import ConfigError
+from skelevo.results import write_atomic, write_npy
+from skelevo.skeleton import skeleton_text
+
+RUN_FILES = ("config.toml", "skeleton.toml", "seated_state.npy", "checkpoint.json", "result.json")
+_STRAY = re.compile(r"^\.(" + "|".join(re.escape(name) for name in RUN_FILES) + r")\..*\.tmp$")
+
+
+def _entries(out: Path) -> list[Path]:
+    """Returns the directory's entries other than temporary files of interrupted writes."""
+    return [p for p in out.iterdir() if not _STRAY.match(p.name)]
+
+
+def _first_difference(a: dict, b: dict, prefix: str = "") -> str:
+    for key in sorted(set(a) | set(b)):
+        if a.get(key) != b.get(key):
+            if isinstance(a.get(key), dict) and isinstance(b.get(key), dict):
+                return _first_difference(a[key], b[key], f"{prefix}{key}.")
+            return f"{prefix}{key}"
+    return ""
+
+
+def stored_config(run_dir: Path, threads: int | None = None) -> Config:
+    """Returns the config of a run directory (``threads`` replaced when given)."""
+    path = Path(run_dir) / "config.toml"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir}: not a run directory (no config.toml)")
+    config = load_config(path)
+    return config if threads is None else config.model_copy(update={"threads": threads})
+
+
+def choose(out: Path, config: Config, force: bool) -> bool:
+    """Returns whether ``out`` holds a run of ``config`` to resume (False: start afresh).
+
+    Raises ConfigError if ``out`` is a file, or a non-empty directory that is not a run
+    of the same config (unless ``force``: then the old run's progress is discarded).
+    """
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
+    if not out.is_dir() or not _entries(out):
+        return False
+    if (out / "config.toml").is_file():
+        try:
+            previous = stored_config(out)
+        except ConfigError:
+            previous = None
+        if previous is not None:
+            difference = _first_difference(
+                previous.model_dump(exclude={"threads"}), config.model_dump(exclude={"threads"})
+            )
+            if not difference:
+                return True
+            if not force:
+                raise ConfigError(
+                    f"--out {out}: holds a run of another config ({difference} differs); "
+                    "use another directory, or --force to start afresh there"
+                )
+    if not force:
+        raise ConfigError(
+            f"--out {out}: directory is not empty and holds no run to resume (use --force to write into it)"
+        )
+    for name in ("checkpoint.json", "result.json"):  # what a fresh run must not mistake for its own
+        (out / name).unlink(missing_ok=True)
+    return False
+
+
+def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool) -> None:
+    """Writes the files that define the run; when resuming, checks the directory's copies
+    describe the same run (same skeleton, same seated state from this MuJoCo)."""
+    for stray in out.iterdir():
+        if _STRAY.match(stray.name):
+            stray.unlink(missing_ok=True)
+    skeleton = skeleton_text(config.skeleton)
+    if resuming:
+        stored = out / "skeleton.toml"
+        if stored.is_file() and stored.read_text() != skeleton:
+            raise ConfigError(f"{stored}: the skeleton changed since the run started; cannot resume")
+        state = out / "seated_state.npy"
+        if state.is_file():
+            try:
+                previous = np.load(state, allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{state}: cannot read ({exc}); cannot resume") from None
+            if previous.shape != seated_state.shape or not np.array_equal(previous, seated_state):
+                raise ConfigError(f"{state}: differs from the seated state this MuJoCo computes; cannot resume")
+    write_atomic(out / "config.toml", config.to_toml().encode())
+    write_atomic(out / "skeleton.toml", skeleton.encode())
+    write_npy(out / "seated_state.npy", seated_state)
+
+
+@contextmanager
+def interrupts_as_keyboard_interrupt() -> Iterator[None]:
+    """Within this block SIGTERM acts like Ctrl-C (KeyboardInterrupt), so a run stopped
+    either way finishes its current write and says how to resume."""
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def resume_hint(out: Path) -> str:
+    """Returns the command that continues the run in ``out``."""
+    return f"skelevo run --resume {out}"
