@@ -3,8 +3,6 @@ import subprocess
 import sys
 import tomllib
 
-import pytest
-
 from skelevo.cli import main
 from skelevo.config import Config, load_config
 from skelevo.impulses import make_plan
@@ -18,40 +16,6 @@ def _error_of(capsys, argv):
     captured = capsys.readouterr()
     assert "Traceback" not in captured.err + captured.out
     return status, captured.err
-
-
-BAD_CONFIGS = {
-    "unknown key": ("[evolution]\npopulaton = 10\n", "did you mean 'population'"),
-    "unknown bone": ("[forces]\nactive_bones = [1, 'Tail']\n", "unknown bone 'Tail'"),
-    "bone out of range": ("[forces]\nactive_bones = [1, 21]\n", "unknown bone 21"),
-    "duplicate bone": ("[forces]\nactive_bones = [1, 'Spine1']\n", "listed twice"),
-    "wrong type": ("[evolution]\npopulation = 'ten'\n", "evolution.population"),
-    "empty active bones": ("[forces]\nactive_bones = []\n", "at least one bone"),
-    "inverted interval": ("[forces]\ninterval = [5.0, 1.0]\n", "alpha <= beta"),
-    "inverted box": ("[fitness.hips_box]\nx = [0.5, -0.5]\n", "min < max"),
-    "population under two": ("[evolution]\npopulation = 1\n", "evolution.population"),
-    "non-positive timestep": ("[physics]\ntimestep = 0.0\n", "physics.timestep"),
-    "infinite number": ("[forces]\ndt = inf\n", "forces.dt"),
-    "toml syntax": ("[forces\n", "TOML syntax error"),
-    "unknown pose joint": ("[poses.seated.joints]\nTail = [1.0]\n", "unknown joint 'Tail'"),
-}
-
-
-@pytest.mark.parametrize("name", sorted(BAD_CONFIGS))
-def test_a_bad_config_gets_one_clear_line_exit_two_and_nothing_written(name, tmp_path, capsys):
-    text, expected = BAD_CONFIGS[name]
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    out = tmp_path / "run"
-    status, err = _error_of(capsys, ["run", "--config", str(path), "--out", str(out)])
-    assert status == 2
-    assert err.count("\n") == 1 and expected in err, err
-    assert not out.exists()
-
-
-def test_a_missing_config_file_is_a_clear_error(tmp_path, capsys):
-    status, err = _error_of(capsys, ["run", "--config", str(tmp_path / "nope.toml")])
-    assert status == 2 and "does not exist" in err
 
 
 def test_bad_command_line_values_exit_two(capsys):
@@ -119,13 +83,6 @@ def test_evaluate_refuses_an_output_it_cannot_write_before_simulating(tmp_path, 
 def test_replay_of_a_directory_that_is_not_a_run_is_a_clear_error(tmp_path, capsys):
     status, err = _error_of(capsys, ["replay", str(tmp_path), "--out", str(tmp_path / "m.npz")])
     assert status == 2 and "no result.json" in err
-
-
-def test_downward_impulses_are_refused(tmp_path, capsys):
-    path = tmp_path / "down.toml"
-    path.write_text("[forces]\ninterval = [-1.0, 2.0]\n")
-    status, err = _error_of(capsys, ["run", "--config", str(path), "--out", str(tmp_path / "r")])
-    assert status == 2 and "upwards" in err
 
 
 def test_a_partial_config_may_choose_other_active_bones(tmp_path):

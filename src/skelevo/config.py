@@ -8,6 +8,7 @@ line naming the file and the key. Code below this edge trusts the values.
 from __future__ import annotations
 
 import difflib
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -29,6 +30,9 @@ from skelevo.errors import ConfigError
 
 def _int_as_float(value: Any) -> Any:
     # Strict types, except that a TOML integer is a fine float ("10" is not, nor true).
+    # Non-finite numbers are refused first, so that nan is not reported as "not > 0".
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"expected a finite number, found {value}")
     return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
 
 
@@ -57,13 +61,12 @@ class Box(_Section):
     x: Interval
     y: Interval
 
-    @model_validator(mode="after")
-    def _ordered(self) -> Box:
-        for axis in ("x", "y"):
-            lo, hi = getattr(self, axis)
-            if not lo < hi:
-                raise ValueError(f"{axis} must be [min, max] with min < max, got [{lo}, {hi}]")
-        return self
+    @field_validator("x", "y")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not v[0] < v[1]:
+            raise ValueError(f"expected [min, max] with min < max (a box of some size), found [{v[0]}, {v[1]}]")
+        return v
 
 
 class PhysicsConfig(_Section):
@@ -124,15 +127,29 @@ class ForcesConfig(_Section):
             raise ValueError("must name at least one bone")
         return v
 
-    @model_validator(mode="after")
-    def _intervals_ordered(self) -> ForcesConfig:
-        named = [("interval", self.interval), *((f"intervals.{k}", v) for k, v in self.intervals.items())]
-        for key, (lo, hi) in named:
-            if lo > hi:
-                raise ValueError(f"{key} must be [alpha, beta] with alpha <= beta, got [{lo}, {hi}]")
-            if lo < 0:
-                raise ValueError(f"{key}: impulses are upwards (Eq. 1), so alpha must be >= 0, got {lo}")
-        return self
+    @field_validator("interval")
+    @classmethod
+    def _interval_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _feasible(v)
+
+    @field_validator("intervals")
+    @classmethod
+    def _intervals_ordered(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        for bone, interval in v.items():
+            try:
+                _feasible(interval)
+            except ValueError as exc:
+                raise ValueError(f"{bone}: {exc}") from None
+        return v
+
+
+def _feasible(v: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = v
+    if lo > hi:
+        raise ValueError(f"expected [alpha, beta] with alpha <= beta, found [{lo}, {hi}]")
+    if lo < 0:
+        raise ValueError(f"impulses are upwards (Eq. 1), so expected alpha >= 0, found {lo}")
+    return v
 
 
 class FitnessConfig(_Section):
@@ -156,13 +173,12 @@ class FitnessConfig(_Section):
     max_com_rise: PositiveFloat = 0.05
     """The centre of mass may never go more than this above its final standing height, m."""
 
-    @model_validator(mode="after")
-    def _bands_ordered(self) -> FitnessConfig:
-        for key in ("hips_height", "head_height"):
-            lo, hi = getattr(self, key)
-            if not 0 < lo < hi:
-                raise ValueError(f"{key} must be [min, max] with 0 < min < max, got [{lo}, {hi}]")
-        return self
+    @field_validator("hips_height", "head_height")
+    @classmethod
+    def _band_ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0 < v[0] < v[1]:
+            raise ValueError(f"expected [min, max] with 0 < min < max, found [{v[0]}, {v[1]}]")
+        return v
 
     violation_weight: PositiveFloat = 1.0
     """Fitness added per metre of violation of the two limits above."""
@@ -238,11 +254,16 @@ class Config(_Section):
 
     @model_validator(mode="after")
     def _timing(self) -> Config:
-        if self.physics.static_time >= self.physics.max_time:
-            raise ValueError("physics.static_time must be shorter than physics.max_time")
+        # Checks across sections: the message starts with the key it is about.
+        static, cap = self.physics.static_time, self.physics.max_time
+        if static >= cap:
+            raise ValueError(f"physics.static_time: expected less than physics.max_time ({cap:g} s), found {static:g}")
         burst_end = self.forces.tau + self.forces.chi * self.forces.dt
-        if burst_end >= self.physics.max_time:
-            raise ValueError(f"forces end at {burst_end:g} s, after physics.max_time")
+        if burst_end >= cap:
+            raise ValueError(
+                f"forces.chi: the burst (tau + chi * dt) must end before physics.max_time ({cap:g} s), "
+                f"found {burst_end:g} s"
+            )
         return self
 
     def to_toml(self) -> str:
@@ -276,11 +297,14 @@ def _locate(model: type[BaseModel], loc: tuple) -> tuple[type[BaseModel] | None,
 def _line_of(text: str, loc: tuple) -> str:
     """Returns " (line N)" for the line of ``text`` that sets the key at ``loc``, or ""."""
     section, key = ".".join(str(p) for p in loc[:-1]), str(loc[-1])
+    table = ".".join(str(p) for p in loc)
     current = ""
     for number, line in enumerate(text.splitlines(), 1):
-        stripped = line.strip()
+        stripped = line.split("#")[0].strip()
         if stripped.startswith("["):
             current = stripped.strip("[] ")
+            if current == table:  # the key is a table: its header
+                return f" (line {number})"
         elif current == section and stripped.split("=")[0].strip().strip('"') == key:
             return f" (line {number})"
     return ""
@@ -305,6 +329,9 @@ def _describe(error: dict, text: str) -> str:
     found = error.get("input")
     found_text = "" if isinstance(found, dict) else f", found {found!r}"
     message = error["msg"].removeprefix("Value error, ")
+    if not loc and error["type"] == "value_error" and ": " in message:  # a check across sections names its key
+        key, message = message.split(": ", 1)
+        where = key + _line_of(text, tuple(key.split(".")))
     if error["type"] == "value_error" and "found" in message:
         found_text = ""  # the validator's message already says what it found
     if error["type"] in ("model_type", "model_attributes_type", "dict_type"):
