@@ -42,8 +42,15 @@ def _result(run_dir):
     return record
 
 
+def _default_signals():
+    # A shell starts background jobs with SIGINT ignored, and children inherit that;
+    # the runs here must get Ctrl-C as a person's terminal gives it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _skelevo(*args, **kwargs):
-    return subprocess.Popen([sys.executable, "-m", "skelevo.cli", *map(str, args)], text=True, **kwargs)
+    command = [sys.executable, "-m", "skelevo.cli", *map(str, args)]
+    return subprocess.Popen(command, text=True, preexec_fn=_default_signals, **kwargs)
 
 
 @pytest.fixture(scope="module")

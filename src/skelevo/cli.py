@@ -50,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
+    run.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
     run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
 
@@ -73,8 +74,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _config(args: argparse.Namespace) -> Config:
     overrides: dict = {key: getattr(args, key) for key in ("seed", "threads") if getattr(args, key, None) is not None}
-    if getattr(args, "max_iterations", None) is not None:
-        overrides["evolution"] = {"max_iterations": args.max_iterations}
+    evolution = {k: getattr(args, k, None) for k in ("max_iterations", "optimizer")}
+    if any(v is not None for v in evolution.values()):
+        overrides["evolution"] = {k: v for k, v in evolution.items() if v is not None}
     return with_overrides(load_config(args.config), overrides, "command line")
 
 
@@ -94,7 +96,8 @@ def _run_setup(args: argparse.Namespace) -> tuple[Config, Path, bool]:
     from skelevo import rundir
 
     if args.resume:
-        given = [f"--{k.replace('_', '-')}" for k in ("config", "seed", "max_iterations", "out") if getattr(args, k)]
+        keys = ("config", "seed", "max_iterations", "optimizer", "out")
+        given = [f"--{k.replace('_', '-')}" for k in keys if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
         out = Path(args.resume)
@@ -137,7 +140,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with rundir.interrupts_as_keyboard_interrupt(), _evaluator(args, config) as evaluator:
         scene = evaluator.scene  # bad bones or poses fail above, before any file
-        optimizer = make_optimizer("paper", scene.plan, config.evolution, np.random.default_rng(config.seed))
+        optimizer = make_optimizer(scene.plan, config.evolution, np.random.default_rng(config.seed))
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
         rundir.start(out, config, scene.seated_state, resuming)

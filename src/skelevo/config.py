@@ -238,6 +238,11 @@ class EvolutionConfig(_Section):
     per iteration (Table II): min(population - 1, max(1, ceil((iteration - 1) * this)))."""
     protect_standing: bool = True
     """Skeletons that stand (fitness 0) are never replaced; they pass as elite."""
+    optimizer: Literal["paper", "cma", "random"] = "paper"
+    """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
+    per iteration. 'random': uniform random search, 'population' genomes per iteration.
+    For cma and random the population shown is the best 'population' genomes found so
+    far, and success means that many distinct genomes stand."""
 
 
 class Config(_Section):

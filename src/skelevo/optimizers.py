@@ -17,12 +17,14 @@ simulated again: the simulation is deterministic.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from skelevo.config import EvolutionConfig
+from skelevo.errors import ConfigError
 from skelevo.fitness import Fitness
 from skelevo.impulses import ImpulsePlan
 from skelevo.operators import choose_replaced, clip, clone, clones_count, mutate, rank
@@ -176,9 +178,120 @@ class PaperOptimizer:
         )
 
 
-OPTIMIZERS = {"paper": PaperOptimizer}
+class _ArchiveOptimizer:
+    """An optimizer that asks ``population`` new genomes per iteration and keeps every
+    genome it was told about. Its iteration row shows the best ``population`` genomes
+    found so far, best first (nothing is cloned; all but the best are "elite"), and it
+    succeeds when that many distinct genomes stand (Psi = 0)."""
+
+    name = "archive"
+
+    def __init__(self, plan: ImpulsePlan, config: EvolutionConfig, rng: np.random.Generator):
+        self.plan, self.config, self.rng = plan, config, rng
+        self.iteration = 0
+        self.success = False
+        self._genomes = np.zeros((0, plan.size))
+        self._metrics: dict[str, np.ndarray] = {k: np.zeros(0) for k in PER_SKELETON}
+        self._reasons: list[str] = []
+        self._asked = np.zeros((0, plan.size))
+
+    @property
+    def finished(self) -> bool:
+        return self.success or self.iteration >= self.config.max_iterations
+
+    def ask(self) -> np.ndarray:
+        self._asked = np.clip(self._propose(), self.plan.alpha, self.plan.beta)
+        return self._asked
+
+    def _propose(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def tell(self, records: Records) -> Iteration:
+        if len(records) != len(self._asked):
+            raise ValueError(f"expected records of {len(self._asked)} genomes, got {len(records)}")
+        self._learn(records)
+        self._genomes = np.vstack([self._genomes, self._asked])
+        self._metrics = {k: np.concatenate([self._metrics[k], records.metrics[k]]) for k in PER_SKELETON}
+        self._reasons += list(records.reasons)
+        self.iteration += 1
+        eta = self.config.population
+        shown = rank(self._metrics["psi"])[:eta]
+        self.success = len(shown) == eta and bool(self._metrics["standing"][shown].all())
+        return Iteration(
+            iteration=self.iteration,
+            best=0,
+            cloned=[],
+            elite=list(range(1, len(shown))),
+            skeletons={k: v[shown].copy() for k, v in self._metrics.items()},
+            reasons=[self._reasons[i] for i in shown],
+            forces=self._genomes[shown].copy(),
+            evaluations=len(records),
+            diverged=int(np.count_nonzero(records.metrics["diverged"])),
+        )
+
+    def _learn(self, records: Records) -> None:
+        """Takes the records of the last ask into the search distribution (if any)."""
 
 
-def make_optimizer(name: str, plan: ImpulsePlan, config: EvolutionConfig, rng: np.random.Generator) -> Optimizer:
-    """Returns a fresh optimizer by name (``OPTIMIZERS``)."""
-    return OPTIMIZERS[name](plan, config, rng)
+class RandomSearch(_ArchiveOptimizer):
+    """Uniform random search over the feasible intervals: the floor any method must beat."""
+
+    name = "random"
+
+    def _propose(self) -> np.ndarray:
+        return self.plan.sample(self.rng, self.config.population)
+
+
+class CMAES(_ArchiveOptimizer):
+    """CMA-ES (Hansen; pycma) on the genome scaled to [0, 1] per gene, bounded there,
+    starting at the centre with sigma 0.3 and ``population`` samples per iteration.
+
+    pycma draws its normal samples from this optimizer's generator (option ``randn``)
+    and never touches numpy's global seed. A diverged skeleton (Psi = inf) is told as
+    a large finite Psi, which CMA-ES only ranks.
+    """
+
+    name = "cma"
+    _DIVERGED_PSI = 1e9
+    _SIGMA0 = 0.3
+
+    def __init__(self, plan: ImpulsePlan, config: EvolutionConfig, rng: np.random.Generator):
+        super().__init__(plan, config, rng)
+        with warnings.catch_warnings():  # pycma warns on import when matplotlib is absent
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                import cma  # the optional dependency, only for this optimizer
+            except ImportError:
+                raise ConfigError("evolution.optimizer = 'cma' needs pycma: pip install 'skelevo[cma]'") from None
+
+        options = {
+            "bounds": [0.0, 1.0],
+            "popsize": config.population,
+            "seed": np.nan,  # do not seed numpy's global generator
+            "randn": lambda *shape: rng.standard_normal(shape),
+            "verbose": -9,
+            "verb_log": 0,  # no outcmaes/ files
+            "verb_disp": 0,
+            "tolflatfitness": np.inf,  # standing genomes all score 0: keep sampling
+            "tolfun": 0.0,
+            "tolfunhist": 0.0,
+            "tolx": 0.0,
+        }
+        self._es = cma.CMAEvolutionStrategy(np.full(plan.size, 0.5), self._SIGMA0, options)
+        self._unit: list[np.ndarray] = []
+
+    def _propose(self) -> np.ndarray:
+        self._unit = self._es.ask()
+        return self.plan.alpha + np.array(self._unit) * (self.plan.beta - self.plan.alpha)
+
+    def _learn(self, records: Records) -> None:
+        psi = np.asarray(records.metrics["psi"], dtype=float)
+        self._es.tell(self._unit, np.where(np.isfinite(psi), psi, self._DIVERGED_PSI).tolist())
+
+
+OPTIMIZERS = {"paper": PaperOptimizer, "cma": CMAES, "random": RandomSearch}
+
+
+def make_optimizer(plan: ImpulsePlan, config: EvolutionConfig, rng: np.random.Generator) -> Optimizer:
+    """Returns a fresh optimizer of the kind ``config.optimizer`` names."""
+    return OPTIMIZERS[config.optimizer](plan, config, rng)
