@@ -81,6 +81,14 @@ def save_checkpoint(
     write_atomic(Path(run_dir) / CHECKPOINT, (json.dumps(document, allow_nan=False) + "\n").encode())
 
 
+def saved_iteration(run_dir: Path) -> int:
+    """Returns the last iteration the run directory's checkpoint holds (0: none readable)."""
+    try:
+        return int(json.loads((Path(run_dir) / CHECKPOINT).read_text())["body"]["iteration"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
 class Checkpoint:
     """A validated checkpoint: its steps, and what the replayed run must end with."""
 
@@ -97,8 +105,10 @@ class Checkpoint:
         evaluations = sum(len(s.genomes) for s in self.steps)
         if len(self.steps) != self.iteration or evaluations != body["evaluations"] or self.iteration < 1:
             raise ValueError("iteration or evaluation counts disagree with the stored steps")
-        if not isinstance(self.rng_state, dict) or not isinstance(self.timings, dict):
-            raise ValueError("rng_state and timings must be tables")
+        if not isinstance(self.rng_state, dict):
+            raise ValueError("rng_state must be a table")
+        if not all(isinstance(self.timings.get(k), (int, float)) for k in ("wall_s", "simulated_steps", "resumes")):
+            raise ValueError("timings must hold wall_s, simulated_steps and resumes")
 
     @staticmethod
     def _array(values: list, dtype: type) -> np.ndarray:

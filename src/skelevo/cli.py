@@ -131,7 +131,7 @@ def _make_dir(out: Path) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from skelevo import rundir
-    from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+    from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
     from skelevo.evolution import evolve, replay
     from skelevo.optimizers import make_optimizer
     from skelevo.results import TABLE_HEADER, print_row, result_record, write_json
@@ -153,11 +153,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 "resumes": earlier["resumes"] + 1,
             }
 
-        saved = [checkpoint.iteration if checkpoint else 0]  # the last iteration on disk
-
         def on_iteration(row, so_far) -> None:
             save_checkpoint(out, config, optimizer, so_far, timings())
-            saved[0] = row.iteration
             print_row(row, sys.stdout)
 
         print(
@@ -175,8 +172,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 print_row(row, sys.stdout)
             result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         except KeyboardInterrupt:
-            hint = rundir.resume_hint(out)
-            print(f"skelevo: interrupted; iteration {saved[0]} is saved; resume with: {hint}", file=sys.stderr)
+            saved, hint = saved_iteration(out), rundir.resume_hint(out)
+            print(f"skelevo: interrupted; iteration {saved} is saved; resume with: {hint}", file=sys.stderr)
             return EXIT_INTERRUPTED
     record = result_record(
         config,
