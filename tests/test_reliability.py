@@ -55,39 +55,53 @@ def _skelevo(*args, **kwargs):
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
-    """The quick config and its uninterrupted run: (config path, run directory, wall s)."""
+    """The quick config and its uninterrupted run: (config path, run directory)."""
     folder = tmp_path_factory.mktemp("quick")
     config = folder / "quick.toml"
     config.write_text(QUICK)
-    started = time.perf_counter()
     assert main(["run", "--config", str(config), "--out", str(folder / "reference")]) == 0
-    return config, folder / "reference", time.perf_counter() - started
+    return config, folder / "reference"
 
 
 def test_the_quick_run_needs_several_iterations(quick):
-    _, reference, _ = quick
-    record = _result(reference)
+    record = _result(quick[1])
     assert record["success"] and record["iterations"] >= 5
+
+
+def _rows(proc):
+    """Yields the iteration number of each table row the run prints."""
+    for line in proc.stdout:
+        first = line.split()[:1]
+        if first and first[0].isdigit():
+            yield int(first[0])
+
+
+def _saved_iteration(run_dir):
+    return json.loads((run_dir / CHECKPOINT).read_text())["body"]["iteration"] if (run_dir / CHECKPOINT).exists() else 0
 
 
 @pytest.mark.slow
 def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_result(quick, tmp_path):
-    config, reference, wall = quick
+    config, reference = quick
     out = tmp_path / "killed"
     rng = np.random.default_rng(7)
-    kills = 0
-    while kills < 5:
-        proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        try:
-            proc.wait(timeout=rng.uniform(0.1, 0.5) * wall)
-        except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGKILL)
-            proc.wait()
-            kills += 1
-            continue
-        pytest.fail(f"the run ended before kill {kills + 1} (status {proc.returncode}): {proc.stderr.read()}")
-    proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    stdout, stderr = proc.communicate(timeout=120)
+    saved = []
+    for kill in range(5):
+        proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        if kill == 0:  # while it starts: loading, building the scene, writing its first files
+            time.sleep(rng.uniform(0.05, 1.0))
+        else:  # at a random moment of the iteration after the first new one
+            before = saved[-1]
+            next(i for i in _rows(proc) if i > before)
+            time.sleep(rng.uniform(0.0, 0.5))
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        proc.stdout.close()
+        saved.append(_saved_iteration(out))
+    assert all(b > a for a, b in zip(saved[1:], saved[2:], strict=False)), saved  # each resume went on
+    proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
     assert _result(out) == _result(reference)
     assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
@@ -109,7 +123,7 @@ PIPES = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
 @pytest.fixture(scope="module")
 def stopped(quick, tmp_path_factory):
     """The quick run stopped with Ctrl-C after its third iteration: (directory, status, stderr)."""
-    config, _, _ = quick
+    config, _ = quick
     out = tmp_path_factory.mktemp("stopped") / "run"
     status, stderr = _interrupt_after_iteration(
         _skelevo("run", "--config", config, "--out", out, **PIPES), 3, signal.SIGINT
@@ -125,13 +139,9 @@ def unfinished(stopped, tmp_path):
     return out
 
 
-def _saved_iteration(run_dir):
-    return json.loads((run_dir / CHECKPOINT).read_text())["body"]["iteration"]
-
-
 @pytest.mark.slow
 def test_ctrl_c_and_sigterm_exit_130_saying_how_to_resume_and_the_resume_matches(quick, stopped, unfinished):
-    _, reference, _ = quick
+    _, reference = quick
     out, status, stderr = stopped
     assert status == 130 and stderr.count("\n") == 1, stderr
     assert f"resume with: skelevo run --resume {out}" in stderr and _saved_iteration(out) >= 3
@@ -179,7 +189,7 @@ def test_a_checkpoint_whose_history_the_optimizer_would_not_ask_is_refused(unfin
 
 
 def test_run_out_resumes_a_run_of_the_same_config_and_refuses_another(quick, unfinished, capfd):
-    config, reference, _ = quick
+    config, reference = quick
     other = unfinished.parent / "other.toml"
     other.write_text(QUICK.replace("seed = 4", "seed = 5"))
     assert main(["run", "--config", str(other), "--out", str(unfinished)]) == 2
