@@ -11,6 +11,7 @@ import io
 import json
 import math
 import os
+import platform
 import signal
 import tempfile
 from collections.abc import Iterator
@@ -39,6 +40,21 @@ def _signals_deferred() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def machine_info() -> dict:
+    """Returns the versions and platform a result was produced with."""
+    import mujoco
+
+    from skelevo import __version__
+
+    return {
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "skelevo": __version__,
+        "platform": platform.platform(),
+    }
 
 
 def write_atomic(path: Path, data: bytes) -> None:
