@@ -1,11 +1,12 @@
 """The evolution loop: ask the optimizer for genomes, evaluate them, tell it the records,
-one iteration at a time, until every skeleton stands or the iteration limit.
+one iteration at a time, until the optimizer's goal is met (for the paper's: every
+skeleton stands) or the iteration limit.
 
 The loop keeps the whole ask/tell history (``EvolutionResult.steps``). An optimizer is a
 deterministic function of its seed and of what it was told, so that history is all a run
-needs to resume: it is replayed without simulating, checking
-that the optimizer asks for exactly the stored genomes (``replay``), and carries on. A resumed run
-gives the same result as one that was never interrupted.
+needs to resume: ``replay`` feeds it to a fresh optimizer without simulating, checking
+that it asks for exactly the stored genomes, and ``evolve`` carries on from there. A
+resumed run gives the same result as one that was never interrupted.
 """
 
 from __future__ import annotations

@@ -106,7 +106,6 @@ class Simulator:
     """Runs batches of genomes through the scene with a persistent native thread pool."""
 
     def __init__(self, scene: Scene, threads: int = 0):
-        _quiet_mujoco_log()
         self.scene = scene
         self.threads = threads if threads > 0 else (os.cpu_count() or 1)
         self._datas = [mujoco.MjData(scene.model) for _ in range(self.threads)]
@@ -223,6 +222,7 @@ def _quiet_mujoco_log() -> None:
 
 def make_scene(config: Config) -> Scene:
     """Returns the scene of an experiment: skeleton -> model -> initial pose -> impulses."""
+    _quiet_mujoco_log()
     skeleton = load_skeleton(config.skeleton)
     built = build_model(skeleton, config.physics, config.tone)
     plan = make_plan(skeleton, config.forces, config.physics.timestep)
