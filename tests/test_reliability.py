@@ -21,7 +21,7 @@ from skelevo.config import with_overrides
 from skelevo.evaluator import Evaluator
 
 QUICK = """\
-seed = 4
+seed = 2
 threads = 1
 [physics]
 static_time = 1.0
@@ -30,7 +30,7 @@ max_time = 4.0
 script_time = 0.4
 [evolution]
 population = 8
-max_iterations = 10
+max_iterations = 12
 """
 HUGE_FORCES = {"forces": {"interval": [0.5, 1000.0], "intervals": {f"Spine{k}": [0.5, 1000.0] for k in (1, 2, 3)}}}
 
@@ -63,9 +63,15 @@ def quick(tmp_path_factory):
     return config, folder / "reference"
 
 
+def _seconds_per_iteration(run_dir):
+    """Returns a run's wall time per iteration, s (an upper bound: it includes the start)."""
+    record = json.loads((run_dir / "result.json").read_text())
+    return record["timings"]["wall_s"] / record["iterations"]
+
+
 def test_the_quick_run_needs_several_iterations(quick):
     record = _result(quick[1])
-    assert record["success"] and record["iterations"] >= 5
+    assert record["success"] and record["iterations"] >= 10
 
 
 def _rows(proc):
@@ -90,16 +96,16 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_result(quic
         proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         if kill == 0:  # while it starts: loading, building the scene, writing its first files
             time.sleep(rng.uniform(0.05, 1.0))
-        else:  # at a random moment of the iteration after the first new one
-            before = saved[-1]
-            next(i for i in _rows(proc) if i > before)
-            time.sleep(rng.uniform(0.0, 0.5))
+        else:  # at a random moment of the iteration after its first new one
+            row = next((i for i in _rows(proc) if i > saved[-1]), None)
+            assert row is not None, f"the run ended before kill {kill + 1}"
+            time.sleep(rng.uniform(0.0, _seconds_per_iteration(reference)))
         assert proc.poll() is None, "the run ended before it could be killed"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         proc.stdout.close()
         saved.append(_saved_iteration(out))
-    assert all(b > a for a, b in zip(saved[1:], saved[2:], strict=False)), saved  # each resume went on
+    assert all(b > a for a, b in zip(saved, saved[1:], strict=False)), saved  # each resume went on
     proc = _skelevo("run", "--config", config, "--out", out, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
@@ -191,7 +197,7 @@ def test_a_checkpoint_whose_history_the_optimizer_would_not_ask_is_refused(unfin
 def test_run_out_resumes_a_run_of_the_same_config_and_refuses_another(quick, unfinished, capfd):
     config, reference = quick
     other = unfinished.parent / "other.toml"
-    other.write_text(QUICK.replace("seed = 4", "seed = 5"))
+    other.write_text(QUICK.replace("seed = 2", "seed = 5"))
     assert main(["run", "--config", str(other), "--out", str(unfinished)]) == 2
     assert "holds a run of another config (seed differs)" in capfd.readouterr().err
     saved = _saved_iteration(unfinished)
@@ -202,7 +208,7 @@ def test_run_out_resumes_a_run_of_the_same_config_and_refuses_another(quick, unf
 
 def test_force_starts_afresh_in_a_directory_of_another_run(quick, unfinished, capfd):
     other = unfinished.parent / "other.toml"
-    other.write_text(QUICK.replace("max_iterations = 10", "max_iterations = 1"))
+    other.write_text(QUICK.replace("max_iterations = 12", "max_iterations = 1"))
     assert main(["run", "--config", str(other), "--out", str(unfinished), "--force"]) == 1
     assert "resuming" not in capfd.readouterr().out
     assert _result(unfinished)["iterations"] == 1
@@ -230,7 +236,7 @@ def test_a_run_with_huge_forces_finishes_and_reports_its_diverged_skeletons(tmp_
     monkeypatch.chdir(tmp_path)
     huge = tmp_path / "huge.toml"
     huge.write_text(
-        QUICK.replace("max_iterations = 10", "max_iterations = 3")
+        QUICK.replace("max_iterations = 12", "max_iterations = 3")
         + "[forces]\ninterval = [0.5, 1000.0]\n[forces.intervals]\n"
         + "".join(f"Spine{k} = [0.5, 1000.0]\n" for k in (1, 2, 3))
     )
