@@ -58,6 +58,7 @@ def test_an_optimizer_asks_only_for_feasible_forces_and_counts_every_evaluation(
     assert result.evaluations == sum(row.evaluations for row in result.history)
     for row in result.history:  # the population shown: eta skeletons, the best among them
         assert len(row.fitness) == 4 and row.fitness[row.best] == row.fitness.min()
+        assert row.standing.dtype == bool and row.skeletons["diverged"].dtype == bool
 
 
 @pytest.mark.parametrize("name", ["cma", "random"])

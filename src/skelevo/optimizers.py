@@ -191,7 +191,7 @@ class _ArchiveOptimizer:
         self.iteration = 0
         self.success = False
         self._genomes = np.zeros((0, plan.size))
-        self._metrics: dict[str, np.ndarray] = {k: np.zeros(0) for k in PER_SKELETON}
+        self._metrics: dict[str, np.ndarray] = {}  # PER_SKELETON name -> (archive size,), dtypes as told
         self._reasons: list[str] = []
         self._asked = np.zeros((0, plan.size))
 
@@ -211,7 +211,10 @@ class _ArchiveOptimizer:
             raise ValueError(f"expected records of {len(self._asked)} genomes, got {len(records)}")
         self._learn(records)
         self._genomes = np.vstack([self._genomes, self._asked])
-        self._metrics = {k: np.concatenate([self._metrics[k], records.metrics[k]]) for k in PER_SKELETON}
+        self._metrics = {
+            k: np.concatenate([self._metrics[k], records.metrics[k]]) if self._metrics else np.array(records.metrics[k])
+            for k in PER_SKELETON
+        }
         self._reasons += list(records.reasons)
         self.iteration += 1
         eta = self.config.population
