@@ -22,8 +22,8 @@ from skelevo.errors import ConfigError
 from skelevo.results import write_atomic, write_npy
 from skelevo.skeleton import skeleton_text
 
-RUN_FILES = ("config.toml", "skeleton.toml", "seated_state.npy", "checkpoint.json", "result.json")
-_STRAY = re.compile(r"^\.(" + "|".join(re.escape(name) for name in RUN_FILES) + r")\..*\.tmp$")
+# What results.write_atomic leaves behind when killed mid-write: ".NAME.XXXXXXXX.tmp".
+_STRAY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
 
 
 def _entries(out: Path) -> list[Path]:
