@@ -37,6 +37,7 @@ import numpy as np
 from skelevo.config import Config
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.evolution import PER_SKELETON, evolve
+from skelevo.optimizers import make_optimizer
 from skelevo.results import skeleton_record, wilson_interval
 
 # What the paper reports (§V-VI) for its experiment, UE4/PhysX, 10 skeletons.
@@ -61,7 +62,7 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
     with Evaluator(config, threads=threads) as evaluator:
-        result = evolve(evaluator, evaluator.plan, config.evolution, np.random.default_rng(seed))
+        result = evolve(evaluator, make_optimizer(evaluator.plan, config.evolution, np.random.default_rng(seed)))
         steps = evaluator.simulator.steps_simulated
         timestep = evaluator.scene.timestep
     wall = time.perf_counter() - started

@@ -206,8 +206,23 @@ class Simulator:
         )
 
 
+def _quiet_mujoco_log() -> None:
+    """Turns off MuJoCo's warning log (console and MUJOCO_LOG.TXT in the working directory).
+
+    MuJoCo answers an unstable simulation (NaN, infinite or huge acceleration, velocity
+    or position) by warning and resetting that skeleton's data, which sets its time back
+    to 0; ``Simulator.run`` detects exactly that per skeleton (its time stops matching
+    the steps taken), as well as any non-finite state, and the results report it.
+    """
+    log = mujoco.MjLogConfig.get()
+    log.logto_console = False
+    log.logto_file = False
+    log.set()
+
+
 def make_scene(config: Config) -> Scene:
     """Returns the scene of an experiment: skeleton -> model -> initial pose -> impulses."""
+    _quiet_mujoco_log()
     skeleton = load_skeleton(config.skeleton)
     built = build_model(skeleton, config.physics, config.tone)
     plan = make_plan(skeleton, config.forces, config.physics.timestep)
