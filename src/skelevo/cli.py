@@ -52,6 +52,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
     run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--backend", default="threads", help="threads (this process, default) or ray")
+    run.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
+    run.add_argument("--workers", type=_positive_int, help="ray: workers, one CPU each (default: every CPU)")
+    run.add_argument("--batch-size", type=_positive_int, help="ray: genomes per call to a worker")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -81,10 +85,13 @@ def _config(args: argparse.Namespace) -> Config:
 def _evaluator(args: argparse.Namespace, config: Config):
     """Returns the evaluator, naming the config file in errors found while building it
     (unknown bones or joints, poses outside joint ranges)."""
-    from skelevo.evaluator import Evaluator
+    from skelevo.backends import BackendError, open_evaluator
 
+    options = {key: getattr(args, key, None) for key in ("address", "workers", "batch_size")}
     try:
-        return Evaluator(config)
+        return open_evaluator(config, getattr(args, "backend", "threads"), **options)
+    except BackendError:
+        raise
     except ConfigError as exc:
         raise ConfigError(f"{args.config or 'default config'}: {exc}") from None
 
@@ -156,7 +163,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             np.random.default_rng(config.seed),
             on_iteration=lambda row: print_row(row, sys.stdout),
         )
-        steps = evaluator.simulator.steps_simulated
+        steps = evaluator.steps_simulated
+        backend = evaluator.describe()
     wall = time.perf_counter() - started
     record = result_record(
         config,
@@ -164,7 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result,
         {
             "timings": {"wall_s": wall, "simulated_steps": steps},
-            "machine": _machine(),
+            "machine": {**_machine(), **backend},
             "replay": {
                 "config": "config.toml",
                 "skeleton": "skeleton.toml",

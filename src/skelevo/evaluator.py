@@ -1,11 +1,20 @@
 """The evaluator: forces in, fitness out. Backends wrap this one function.
 
-``Evaluator(config)`` builds the scene once (skeleton -> model -> seated state ->
-impulse plan -> goal boxes) and evaluates batches of genomes with native threads. The
-evolution loop only ever calls it; it never knows how the physics ran.
+``evaluate(simulator, goal, genomes)`` simulates a batch of genomes and scores them; it
+is the only place where physics turns into fitness. A backend is anything with the
+``Backend`` interface: it holds the scene and calls ``evaluate`` somewhere.
+``Evaluator(config)`` is the in-process backend (native threads through
+``mujoco.rollout``); ``skelevo.backends.ray.RayEvaluator`` splits the genomes into
+batches over Ray workers that each build the scene once. The evolution loop only ever
+calls a backend; it never knows where the physics ran. Each genome's outcome is
+independent of the batch it ran in (see ``simulation``), so every backend gives the
+same fitness, bit for bit.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
 
 import numpy as np
 
@@ -18,9 +27,37 @@ from skelevo.simulation import Outcome, Scene, Simulator, make_scene
 def evaluate(
     simulator: Simulator, goal: Goal, genomes: np.ndarray, keep_trajectory: bool = False
 ) -> tuple[Fitness, Outcome]:
-    """Returns the fitness and raw outcome of each genome (n x n_active impulses, N·s)."""
+    """Returns the fitness and raw outcome of each genome (n x n_active impulses, N·s).
+
+    With keep_trajectory the outcome carries each skeleton's states (nstep x nstate)."""
     outcome = simulator.run(genomes, keep_trajectory=keep_trajectory)
     return score(simulator.scene, goal, genomes, outcome), outcome
+
+
+def merge(parts: list[Fitness]) -> Fitness:
+    """Returns the fitness of consecutive batches as one, in the order of ``parts``."""
+    return Fitness(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Fitness)})
+
+
+class Backend(Protocol):
+    """What the evolution loop and the commands need from an evaluator, wherever it runs."""
+
+    scene: Scene  # the experiment's scene, built in this process (plan, seated state)
+
+    def __call__(self, genomes: np.ndarray) -> Fitness:
+        """Returns the fitness of each genome (n x n_active impulses, N·s), in order."""
+        ...
+
+    @property
+    def steps_simulated(self) -> int:
+        """Returns the physics steps simulated so far, summed over skeletons."""
+        ...
+
+    def describe(self) -> dict:
+        """Returns where the evaluations run, for the run's record."""
+        ...
+
+    def close(self) -> None: ...
 
 
 class Evaluator:
@@ -35,6 +72,13 @@ class Evaluator:
     def plan(self) -> ImpulsePlan:
         """Returns the active bones, their feasible intervals and the burst's steps."""
         return self.scene.plan
+
+    @property
+    def steps_simulated(self) -> int:
+        return self.simulator.steps_simulated
+
+    def describe(self) -> dict:
+        return {"backend": "threads", "threads": self.simulator.threads}
 
     def __call__(self, genomes: np.ndarray) -> Fitness:
         """Returns the fitness of each genome (n x n_active impulses, N·s)."""
