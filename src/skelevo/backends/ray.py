@@ -109,6 +109,7 @@ def connection(address: str | None = None, cpus: int | None = None) -> Iterator[
         return
     if address is None:
         ray.init(
+            address="local",  # a new cluster, even where RAY_ADDRESS or `ray start` names another
             num_cpus=cpus or os.cpu_count(),
             include_dashboard=False,
             _node_ip_address=LOOPBACK,
