@@ -39,10 +39,11 @@ from typing import Any
 
 import numpy as np
 
-from skelevo.config import Config
 from skelevo.backends import BackendError
+from skelevo.config import Config
 from skelevo.evaluator import Evaluator, merge
 from skelevo.fitness import Fitness
+from skelevo.impulses import ImpulsePlan
 from skelevo.simulation import make_scene
 from skelevo.skeleton import skeleton_text
 
@@ -166,6 +167,7 @@ class RayEvaluator:
         batch_size: int | None = None,
     ):
         self._stack = ExitStack()
+        self._steps = 0
         ray = self._ray = self._stack.enter_context(connection(address, workers))
         try:
             cpus = int(ray.cluster_resources().get("CPU", 0))
@@ -181,7 +183,6 @@ class RayEvaluator:
         except BaseException:
             self.close()
             raise
-        self._steps = 0
 
     def _check_workers(self) -> None:
         import mujoco
@@ -194,7 +195,8 @@ class RayEvaluator:
                 )
 
     @property
-    def plan(self):
+    def plan(self) -> ImpulsePlan:
+        """Returns the active bones, their feasible intervals and the burst's steps."""
         return self.scene.plan
 
     @property
@@ -216,7 +218,7 @@ class RayEvaluator:
     def submit(self, genomes: np.ndarray) -> list:
         """Starts evaluating genomes (n x n_active, N·s); returns what ``collect`` needs."""
         genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
-        size = self.batch_size or math.ceil(len(genomes) / len(self._workers))
+        size = self.batch_size or max(1, math.ceil(len(genomes) / len(self._workers)))
         starts = range(0, len(genomes), size)
         return [
             self._workers[k % len(self._workers)].evaluate.remote(genomes[start : start + size])
