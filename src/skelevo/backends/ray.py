@@ -260,6 +260,7 @@ def map_runs(
     function: a top-level function (Ray pickles it by reference; every node must be able
     to import it). address: as for ``connection``. workers: how many tasks run at once
     (default: the cluster's CPUs); without an address, the private cluster's CPUs too.
+    The connection (and a private cluster) ends when the generator is exhausted or closed.
     """
     with connection(address, workers) as ray:
         task = ray.remote(num_cpus=1, max_retries=RETRIES)(function)
