@@ -7,16 +7,6 @@ from skelevo.config import load_config
 from skelevo.evaluator import Evaluator
 
 
-def require_tool(name: str, available: bool) -> None:
-    """Skips the calling test when ``name`` is missing; fails it instead under
-    SKELEVO_REQUIRE_TOOLS=1 (as .ci/run sets), so that CI never silently skips."""
-    if available:
-        return
-    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
-        pytest.fail(f"{name} is not installed and SKELEVO_REQUIRE_TOOLS=1")
-    pytest.skip(f"{name} is not installed")
-
-
 @pytest.fixture(scope="session")
 def config():
     """The shipped default experiment."""
@@ -29,12 +19,24 @@ def evaluator(config):
         yield ev
 
 
+def require_tool(name: str, available: bool, how: str) -> None:
+    """Skips the calling test when an external tool is missing, saying how to get it;
+    with SKELEVO_REQUIRE_TOOLS=1 (set by .ci/run, which installs them) it fails instead."""
+    if available:
+        return
+    message = f"{name} is not installed ({how})"
+    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"SKELEVO_REQUIRE_TOOLS=1 but {message}")
+    pytest.skip(message)
+
+
 @pytest.fixture(scope="session")
 def ray_cluster():
     """One private Ray cluster for the whole session: 2 CPUs, loopback only, no dashboard.
 
     Yields the connected ray module; the cluster stops when the session ends."""
-    require_tool("ray", importlib.util.find_spec("ray") is not None)  # find_spec: importing ray comes later
+    # find_spec, not import: skelevo imports ray itself, after keeping it on loopback
+    require_tool("ray", importlib.util.find_spec("ray") is not None, "pip install -e '.[ray]'")
     from skelevo.backends.ray import connection
 
     with connection(None, cpus=2) as ray:
