@@ -128,8 +128,8 @@ def test_a_worker_killed_mid_iteration_costs_a_retry_not_the_run(ray_cluster, co
         assert (got.best, got.cloned) == (want.best, want.cloned)
 
 
-def _square_in_another_process(x: int) -> tuple[int, int]:
-    return x * x, os.getpid()
+def _power_in_another_process(x: int, power: int) -> tuple[int, int]:
+    return x**power, os.getpid()
 
 
 def test_map_runs_yields_every_result_in_order_from_ray_tasks(ray_cluster):
@@ -137,9 +137,23 @@ def test_map_runs_yields_every_result_in_order_from_ray_tasks(ray_cluster):
 
     # Workers cannot import a test module (tests/ is not a package): ship its functions by value.
     ray_cluster.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    results = list(map_runs(_square_in_another_process, range(7)))
+    results = list(map_runs(_power_in_another_process, [(x, 2) for x in range(7)]))
     assert [value for value, _ in results] == [x * x for x in range(7)]
     assert os.getpid() not in {pid for _, pid in results}
+
+
+def test_independent_runs_on_the_cluster_give_the_in_process_summaries(ray_cluster, config):
+    from skelevo import bench
+    from skelevo.backends.ray import map_runs
+
+    short = config.model_copy(update={"evolution": config.evolution.model_copy(update={"max_iterations": 2})})
+    here = bench.reproduce(short, [0, 1], threads=1)
+    there = bench.reproduce(short, [0, 1], threads=1, map_runs=map_runs)
+    for summaries in (here, there):
+        for run in summaries["per_run"]:
+            for timing in ("wall_s", "simulated_skeleton_s_per_wall_s"):
+                run.pop(timing)
+    assert there["per_run"] == here["per_run"]
 
 
 def test_an_address_where_no_cluster_listens_is_refused_at_once():

@@ -8,8 +8,9 @@ depend on its batch, so the result is the in-process backend's, bit for bit; eac
 checks that it regenerates this process's seated state exactly (same MuJoCo, same
 machine kind) before it is used.
 
-``map_runs`` maps a picklable top-level function over items as Ray tasks and yields
-the results in order (``skelevo bench reproduce --backend ray``).
+``map_runs`` maps a picklable top-level function over tuples of arguments as Ray tasks
+and yields the results in order (``skelevo bench reproduce --backend ray``:
+``skelevo.bench.reproduce(..., map_runs=...)``).
 
 Faults: a worker process that dies costs a retry, not the run. Actors restart (and
 rebuild their scene) up to ``RETRIES`` times and their calls are retried; tasks are
@@ -249,13 +250,14 @@ class RayEvaluator:
 
 
 def map_runs(
-    function: Callable[[Any], Any],
-    items: Iterable[Any],
+    function: Callable[..., Any],
+    arguments: Iterable[tuple],
     address: str | None = None,
     workers: int | None = None,
 ) -> Iterator[Any]:
-    """Yields ``function(item)`` for each item, in the items' order, each computed by a Ray
-    task (one CPU, retried up to RETRIES times if its worker dies).
+    """Yields ``function(*args)`` for each tuple of arguments, in their order (as
+    ``itertools.starmap``), each computed by a Ray task (one CPU, retried up to RETRIES
+    times if its worker dies).
 
     function: a top-level function (Ray pickles it by reference; every node must be able
     to import it). address: as for ``connection``. workers: how many tasks run at once
@@ -265,11 +267,11 @@ def map_runs(
     with connection(address, workers) as ray:
         task = ray.remote(num_cpus=1, max_retries=RETRIES)(function)
         at_once = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        remaining = iter(items)
-        pending = deque(task.remote(item) for _, item in zip(range(at_once), remaining, strict=False))
+        remaining = iter(arguments)
+        pending = deque(task.remote(*args) for _, args in zip(range(at_once), remaining, strict=False))
         while pending:
             result = ray.get(pending.popleft())
-            for item in remaining:  # keep at_once in flight
-                pending.append(task.remote(item))
+            for args in remaining:  # keep at_once in flight
+                pending.append(task.remote(*args))
                 break
             yield result
