@@ -1,3 +1,4 @@
+import importlib.util
 import os
 
 import pytest
@@ -26,3 +27,16 @@ def config():
 def evaluator(config):
     with Evaluator(config, threads=2) as ev:
         yield ev
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One private Ray cluster for the whole session: 2 CPUs, loopback only, no dashboard.
+
+    Yields the connected ray module; the cluster stops when the session ends."""
+    # find_spec, not import: skelevo imports ray itself, after keeping it on loopback
+    require_tool("ray", importlib.util.find_spec("ray") is not None, "pip install -e '.[ray]'")
+    from skelevo.backends.ray import connection
+
+    with connection(None, cpus=2) as ray:
+        yield ray

@@ -36,9 +36,11 @@ HUGE_FORCES = {"forces": {"interval": [0.5, 1000.0], "intervals": {f"Spine{k}": 
 
 
 def _result(run_dir):
-    """Returns result.json without its timings (the only part that may differ)."""
+    """Returns result.json without its timings and where it ran (threads, backend): the
+    only parts that may differ."""
     record = json.loads((run_dir / "result.json").read_text())
     record.pop("timings")
+    record.pop("machine")
     return record
 
 

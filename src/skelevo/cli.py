@@ -57,6 +57,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
     run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
     run.add_argument("--no-export", action="store_true", help="skip best.bvh and best.glb")
+    run.add_argument("--backend", default="threads", help="threads (this process, default) or ray")
+    run.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
+    run.add_argument("--workers", type=_positive_int, help="ray: workers, one CPU each (default: every CPU)")
+    run.add_argument("--batch-size", type=_positive_int, help="ray: genomes per call to a worker")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -104,6 +108,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--repetitions", type=_positive_int, default=5, help="throughput, run: timed repetitions")
     bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
     bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
+    bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
+    bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
+    bench.add_argument("--workers", type=_positive_int, help="ray: runs at once (default: the cluster's CPUs)")
     return parser
 
 
@@ -129,10 +136,13 @@ def _config(args: argparse.Namespace) -> Config:
 def _evaluator(args: argparse.Namespace, config: Config):
     """Returns the evaluator, naming the config file in errors found while building it
     (unknown bones or joints, poses outside joint ranges)."""
-    from skelevo.evaluator import Evaluator
+    from skelevo.backends import BackendError, open_evaluator
 
+    options = {key: getattr(args, key, None) for key in ("address", "workers", "batch_size")}
     try:
-        return Evaluator(config)
+        return open_evaluator(config, getattr(args, "backend", "threads"), **options)
+    except BackendError:
+        raise
     except ConfigError as exc:
         raise ConfigError(f"{args.config or 'default config'}: {exc}") from None
 
@@ -174,6 +184,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with rundir.interrupts_as_keyboard_interrupt(), _evaluator(args, config) as evaluator:
         scene = evaluator.scene  # bad bones or poses fail above, before any file
+        backend = evaluator.describe()
         optimizer = make_optimizer(scene.plan, config.evolution, np.random.default_rng(config.seed))
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
@@ -183,7 +194,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         def timings() -> dict:
             return {
                 "wall_s": earlier["wall_s"] + time.perf_counter() - started,
-                "simulated_steps": earlier["simulated_steps"] + evaluator.simulator.steps_simulated,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
                 "resumes": earlier["resumes"] + 1,
             }
 
@@ -216,7 +227,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         {
             "optimizer": optimizer.name,
             "timings": timings(),
-            "machine": machine_info(),
+            "machine": {**machine_info(), **backend},
             "replay": {
                 "config": "config.toml",
                 "skeleton": "skeleton.toml",
@@ -372,7 +383,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     check_writable_file(markdown_path)
     if args.runs is not None and args.seeds is not None and args.runs != len(args.seeds):
         raise ConfigError(f"--runs {args.runs} and --seeds {args.seeds.start}:{args.seeds.stop} disagree; give one")
-    _evaluator(args, config).close()  # bad bones or poses in --config fail here, in one line
+    if args.backend == "ray" and args.suite != "reproduce":
+        raise ConfigError(f"--backend ray: only the reproduce suite spreads over a cluster, not {args.suite}")
+    if args.backend != "ray" and (args.address or args.workers):
+        raise ConfigError("--address and --workers need --backend ray")
+    _evaluator(argparse.Namespace(config=args.config), config).close()  # bad bones or poses fail here, in one line
     started = datetime.now().astimezone()
     t0 = time.perf_counter()
     if args.suite == "reproduce":
@@ -387,7 +402,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 flush=True,
             )
 
-        results = bench.reproduce(config, seeds, threads, progress)
+        map_runs = None
+        if args.backend == "ray":  # one run per Ray task and CPU, each on one native thread
+            from skelevo.backends.ray import map_runs as ray_map_runs
+
+            threads = 1
+
+            def map_runs(function, items):
+                return ray_map_runs(function, items, address=args.address, workers=args.workers)
+
+        results = bench.reproduce(config, seeds, threads, progress, map_runs=map_runs)
         table = bench.reproduce_markdown(results)
     elif args.suite == "difficulty":
         results = bench.difficulty(config, args.samples, args.seed, threads)
