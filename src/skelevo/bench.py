@@ -252,29 +252,18 @@ def throughput(config: Config, threads: int, population: int, repetitions: int, 
         warm = np.zeros((population, model.nv))
         skelevo_s, raw_s = [], []
         with mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
-            pool.rollout(
-                [model] * population,
-                datas,
-                initial,
-                controls,
-                control_spec=CONTROL_SPEC,
-                nstep=nstep,
-                initial_warmstart=warm,
-            )  # warm-up
+
+            def raw() -> None:
+                pool.rollout([model] * population, datas, initial, controls, control_spec=CONTROL_SPEC, nstep=nstep,
+                             initial_warmstart=warm)  # fmt: skip
+
+            raw()  # warm-up
             for _ in range(repetitions):
                 t = time.perf_counter()
                 evaluate(sim, evaluator.goal, genomes)
                 skelevo_s.append(time.perf_counter() - t)
                 t = time.perf_counter()
-                pool.rollout(
-                    [model] * population,
-                    datas,
-                    initial,
-                    controls,
-                    control_spec=CONTROL_SPEC,
-                    nstep=nstep,
-                    initial_warmstart=warm,
-                )
+                raw()
                 raw_s.append(time.perf_counter() - t)
     skelevo_rate = steps / float(np.median(skelevo_s))
     raw_rate = population * nstep / float(np.median(raw_s))

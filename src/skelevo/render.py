@@ -193,16 +193,7 @@ class RowRenderer:
         return self._renderer.render()
 
     def _add_box(self, lower: np.ndarray, upper: np.ndarray, rgba) -> None:
-        scn = self._renderer.scene
-        mujoco.mjv_initGeom(
-            scn.geoms[scn.ngeom],
-            mujoco.mjtGeom.mjGEOM_BOX,
-            (upper - lower) / 2,
-            (upper + lower) / 2,
-            np.eye(3).ravel(),
-            np.array(rgba, dtype=np.float32),
-        )
-        scn.ngeom += 1
+        add_box(self._renderer.scene, lower, upper, rgba)
 
 
 class Progress:
@@ -341,3 +332,16 @@ def _png(picture: np.ndarray) -> bytes:
     buffer = io.BytesIO()
     Image.fromarray(picture).save(buffer, format="PNG", optimize=True)
     return buffer.getvalue()
+
+
+def add_box(scn: mujoco.MjvScene, lower: np.ndarray, upper: np.ndarray, rgba) -> None:
+    """Adds an axis-aligned box from lower to upper corner (m) to a scene, coloured rgba."""
+    mujoco.mjv_initGeom(
+        scn.geoms[scn.ngeom],
+        mujoco.mjtGeom.mjGEOM_BOX,
+        (upper - lower) / 2,
+        (upper + lower) / 2,
+        np.eye(3).ravel(),
+        np.array(rgba, dtype=np.float32),
+    )
+    scn.ngeom += 1

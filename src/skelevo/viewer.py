@@ -11,8 +11,6 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
-
 from skelevo.errors import ConfigError
 from skelevo.replay import frames_at, open_run, replay
 
@@ -52,6 +50,8 @@ def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = Non
     import mujoco
     import mujoco.viewer
 
+    from skelevo.render import BOX_RGBA, add_box
+
     motion = replay(run_dir, skeleton, iteration)
     frames = frames_at(motion, FPS)
     _, evaluator = open_run(run_dir)
@@ -63,15 +63,7 @@ def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = Non
         handle.cam.distance, handle.cam.azimuth, handle.cam.elevation = 4.0, 150.0, -15.0
         scn = handle.user_scn
         for lower, upper in (goal.feet, goal.hips, goal.head):
-            mujoco.mjv_initGeom(
-                scn.geoms[scn.ngeom],
-                mujoco.mjtGeom.mjGEOM_BOX,
-                (upper - lower) / 2,
-                (upper + lower) / 2,
-                np.eye(3).ravel(),
-                np.array([0.95, 0.95, 0.9, 0.2], dtype=np.float32),
-            )
-            scn.ngeom += 1
+            add_box(scn, lower, upper, BOX_RGBA)
         frame = 0
         while handle.is_running():
             started = time.perf_counter()
