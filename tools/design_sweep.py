@@ -26,7 +26,9 @@ def main() -> None:
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 200
     seed = int(sys.argv[3]) if len(sys.argv) > 3 else 123
     for name, override in variants.items():
-        config = with_overrides(load_config(), override, name)
+        # A variant may choose a task and skeleton, whose own sections apply under its keys.
+        task, skeleton = override.pop("task", None), override.pop("skeleton", None)
+        config = with_overrides(load_config(task=task, skeleton=skeleton), override, name)
         started = time.perf_counter()
         with Evaluator(config) as evaluator:
             genomes = evaluator.plan.sample(np.random.default_rng(seed), n)

@@ -1,4 +1,4 @@
-"""Command line: ``skelevo run``, ``skelevo config``, ``skelevo evaluate``.
+"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``skeleton``, ``task``.
 
 Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
 without that (result.json is still written), 2 for bad input (one line, no traceback),
@@ -52,8 +52,22 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
     run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
+    run.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
 
     sub.add_parser("config", help="print the default config as TOML")
+
+    tk = sub.add_parser("task", help="list the shipped tasks")
+    tk.add_argument("--list", action="store_true", required=True, help="list the shipped tasks")
+
+    sk = sub.add_parser("skeleton", help="write a skeleton file for a body (de Leva), or list the shipped ones")
+    sk.add_argument("--list", action="store_true", help="list the shipped skeletons")
+    sk.add_argument("--stature", type=float, help="m")
+    sk.add_argument("--mass", type=float, help="kg")
+    sk.add_argument("--sex", choices=["male", "female"])
+    sk.add_argument("--neck", action="store_true", help="split the head into a Neck and a Head bone")
+    sk.add_argument("--name", help="the skeleton's name (default: from sex, stature and mass)")
+    sk.add_argument("--out", help=".skeleton.toml file to write")
 
     ev = sub.add_parser("evaluate", help="evaluate random force vectors (and the zero vector)")
     ev.add_argument("--random", type=_positive_int, required=True, metavar="N")
@@ -61,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", required=True, help="JSON file to write")
     ev.add_argument("--config")
     ev.add_argument("--threads", type=_positive_int)
+    ev.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
+    ev.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
 
     rp = sub.add_parser("replay", help="re-simulate one skeleton of a run and save its motion")
     rp.add_argument("run_dir")
@@ -75,7 +91,8 @@ def _config(args: argparse.Namespace) -> Config:
     overrides: dict = {key: getattr(args, key) for key in ("seed", "threads") if getattr(args, key, None) is not None}
     if getattr(args, "max_iterations", None) is not None:
         overrides["evolution"] = {"max_iterations": args.max_iterations}
-    return with_overrides(load_config(args.config), overrides, "command line")
+    config = load_config(args.config, task=getattr(args, "task", None), skeleton=getattr(args, "skeleton", None))
+    return with_overrides(config, overrides, "command line")
 
 
 def _evaluator(args: argparse.Namespace, config: Config):
@@ -249,13 +266,53 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_task(args: argparse.Namespace) -> int:
+    from skelevo.tasks import load_task, shipped_tasks
+
+    for name in shipped_tasks():
+        print(f"{name}: {load_task(name)[0].get('description', '')}")
+    return EXIT_OK
+
+
+def cmd_skeleton(args: argparse.Namespace) -> int:
+    from skelevo.anthropometry import generate, to_toml
+    from skelevo.results import check_writable_file, write_atomic
+    from skelevo.skeleton import load_skeleton, parse_skeleton, shipped_skeletons
+
+    if args.list:
+        for name in shipped_skeletons():
+            sk = load_skeleton(name)
+            print(f"{name}: {sk.sex}, {sk.stature:g} m, {sk.mass:g} kg, {len(sk.bones)} bones, {len(sk.joints)} joints")
+        return EXIT_OK
+    missing = [f"--{k}" for k in ("stature", "mass", "sex", "out") if getattr(args, k) is None]
+    if missing:
+        raise ConfigError(f"skelevo skeleton: needs {', '.join(missing)} (or --list)")
+    try:
+        document = generate(args.stature, args.mass, args.sex, name=args.name, neck=args.neck)
+    except ValueError as exc:
+        raise ConfigError(f"skelevo skeleton: {exc}") from None
+    out = Path(args.out)
+    check_writable_file(out)
+    text = to_toml(document)
+    sk = parse_skeleton(text, str(out))  # every check of a skeleton file holds before it is written
+    write_atomic(out, text.encode())
+    print(f"skelevo: wrote {out}: {sk.name}, {sk.mass:g} kg, {len(sk.bones)} bones")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
-        commands = {"run": cmd_run, "evaluate": cmd_evaluate, "replay": cmd_replay}
+        commands = {
+            "run": cmd_run,
+            "evaluate": cmd_evaluate,
+            "replay": cmd_replay,
+            "skeleton": cmd_skeleton,
+            "task": cmd_task,
+        }
         return commands[args.command](args)
     except ConfigError as exc:
         print(f"skelevo: error: {exc}", file=sys.stderr)

@@ -25,6 +25,7 @@ from pydantic import (
 )
 
 from skelevo.errors import ConfigError
+from skelevo.tasks import load_task, skeleton_key, task_overrides
 
 
 def _int_as_float(value: Any) -> Any:
@@ -94,6 +95,9 @@ class ToneConfig(_Section):
     """When the drives' target starts to move from the seated to the standing pose, s."""
     ramp_time: NonNegativeFloat = 1.0
     """The target moves linearly from the seated to the standing pose over this, s."""
+    via_time: NonNegativeFloat = 0.0
+    """If > 0, the target first moves from the start pose to ``poses.via`` over this, s,
+    and then over ``ramp_time`` to standing (a rise in two phases, e.g. from lying)."""
 
 
 class ForcesConfig(_Section):
@@ -112,6 +116,15 @@ class ForcesConfig(_Section):
     intervals: dict[str, Interval] = Field(default_factory=lambda: {f"Spine{k}": (0.0, 5.0) for k in (1, 2, 3)})
     """Per-bone overrides of the interval, keyed by bone name, N·s; entries for bones that
     are not active are ignored."""
+    reference_mass: PositiveFloat = 73.0
+    """The intervals are for a body of this mass, kg; for a skeleton of another mass m they
+    are scaled by m / reference_mass. An impulse per kilogram is a change of velocity, so
+    every body then gets the same velocities from the same genes (73 kg: the default
+    skeleton, whose intervals are as written)."""
+    extra_bursts: list[NonNegativeFloat] = Field(default_factory=list)
+    """Start times of further bursts, s: each is chi impulses dt apart like the first and
+    has its own impulse per active bone, so the genome grows by one gene per active bone
+    per burst (a rise in two phases)."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that
@@ -181,7 +194,8 @@ class PoseConfig(_Section):
 
 class PosesConfig(_Section):
     """§IV: the skeletons start lying, move to seated by a scripted motion, and the tone
-    then pulls toward standing."""
+    then pulls toward standing. ``seated`` is the start pose of every evaluation, whatever
+    the task calls it (on the floor, on a seat, or lying)."""
 
     lying: PoseConfig = PoseConfig(root_pitch=-90.0)
     seated: PoseConfig = PoseConfig(
@@ -198,10 +212,37 @@ class PosesConfig(_Section):
     )
     """A deep floor sit leaning back on the hands (the shipped default; see docs/method.md)."""
     standing: PoseConfig = PoseConfig()
+    via: PoseConfig = PoseConfig()
+    """The tone's intermediate target when ``tone.via_time`` > 0."""
+    reach: Literal["script", "placed"] = "script"
+    """How the start pose is reached: 'script', the scripted motion from lying (the
+    paper's pre-processing); 'placed', put there directly (a seat is in the way of the
+    script, or the start is lying)."""
     script_time: PositiveFloat = 2.0
     """Duration of the scripted lying-to-seated motion, s (kinematic, identical for all)."""
     settle_time: PositiveFloat = 2.0
     """Physics time the seated pose settles under the tone before evolution starts, s."""
+
+
+class SeatConfig(_Section):
+    """A seat box standing on the floor under the hips of the start pose. Its top touches
+    the lowest point of the skeleton's hip bones in that pose, so it holds any body."""
+
+    enabled: bool = False
+    depth: PositiveFloat = 0.40
+    """Front to back, m."""
+    width: PositiveFloat = 0.50
+    """Side to side, centred on the hips, m."""
+    front: FiniteFloat = 0.10
+    """Its front edge's distance forward of the hip joints in the start pose, m."""
+    friction: PositiveFloat = 1.0
+    """Sliding friction between body and seat."""
+
+
+class SceneConfig(_Section):
+    """Props the skeletons collide with besides the floor."""
+
+    seat: SeatConfig = SeatConfig()
 
 
 class EvolutionConfig(_Section):
@@ -227,6 +268,10 @@ class EvolutionConfig(_Section):
 class Config(_Section):
     seed: Annotated[int, Field(ge=0)] = 0
     skeleton: str = "adult-male"
+    """A shipped skeleton name or a path to a .skeleton.toml file."""
+    task: str = "floor-sit"
+    """A shipped task name or a path to a .task.toml file; its sections are applied under
+    this file's (see skelevo.tasks)."""
     threads: Annotated[int, Field(ge=0, le=1024)] = 0
     """Native threads for the batched rollout; 0 means one per CPU core."""
     physics: PhysicsConfig = PhysicsConfig()
@@ -234,13 +279,14 @@ class Config(_Section):
     tone: ToneConfig = ToneConfig()
     forces: ForcesConfig = ForcesConfig()
     fitness: FitnessConfig = FitnessConfig()
+    scene: SceneConfig = SceneConfig()
     evolution: EvolutionConfig = EvolutionConfig()
 
     @model_validator(mode="after")
     def _timing(self) -> Config:
         if self.physics.static_time >= self.physics.max_time:
             raise ValueError("physics.static_time must be shorter than physics.max_time")
-        burst_end = self.forces.tau + self.forces.chi * self.forces.dt
+        burst_end = max([self.forces.tau, *self.forces.extra_bursts]) + self.forces.chi * self.forces.dt
         if burst_end >= self.physics.max_time:
             raise ValueError(f"forces end at {burst_end:g} s, after physics.max_time")
         return self
@@ -323,8 +369,8 @@ def parse_config(data: dict, source: str = "<config>", text: str = "") -> Config
         raise ConfigError(f"{source}: {_describe(exc.errors()[0], text)}") from None
 
 
-def load_config(path: str | Path | None = None) -> Config:
-    """Returns the config in a TOML file, or the shipped default when ``path`` is None."""
+def _read_toml(path: str | Path | None) -> tuple[dict, str, str]:
+    """Returns (data, text, source name) of a config file, or of the shipped default."""
     if path is None:
         text, source = default_config_text(), "default config"
     else:
@@ -336,12 +382,31 @@ def load_config(path: str | Path | None = None) -> Config:
             raise ConfigError(f"{path}: cannot read config file ({exc})") from None
         source = str(path)
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), text, source
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-    if path is None:
-        return parse_config(data, source, text)
-    return with_overrides(load_config(None), data, source, text)  # unset keys keep the default's
+
+
+def load_config(path: str | Path | None = None, *, task: str | None = None, skeleton: str | None = None) -> Config:
+    """Returns the config in a TOML file, or the shipped default when ``path`` is None,
+    with its task applied under it: defaults < task < the task's section for the skeleton
+    < the file. ``task`` and ``skeleton`` (command-line choices) replace the file's."""
+    default_data, default_text, _ = _read_toml(None)
+    config = parse_config(default_data, "default config", default_text)
+    data, text, source = _read_toml(path) if path is not None else ({}, "", "default config")
+    names = {
+        "task": task or data.get("task", config.task),
+        "skeleton": skeleton or data.get("skeleton", config.skeleton),
+    }
+    for key, value in names.items():
+        if not isinstance(value, str):
+            raise ConfigError(f"{source}: {key}: expected a name or a path, found {value!r}")
+    task_document, task_source = load_task(names["task"])
+    common, for_skeleton = task_overrides(task_document, names["skeleton"])
+    config = with_overrides(config, common, task_source)
+    config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")
+    config = with_overrides(config, data, source, text)  # unset keys keep the default's
+    return with_overrides(config, names, "command line")
 
 
 def with_overrides(config: Config, overrides: dict, source: str, text: str = "") -> Config:

@@ -21,10 +21,11 @@ from skelevo.skeleton import Skeleton
 class ImpulsePlan:
     """How genomes become per-body vertical forces on given steps.
 
-    bones: the active bones' 1-based indices, in genome order (n_active,).
-    alpha, beta: feasible interval of each gene, N·s (n_active,).
+    bones: the active bones' 1-based indices, in genome order (n_active,); with several
+    bursts the genome is one such block of genes per burst (n_bursts * n_active genes).
+    alpha, beta: feasible interval of each gene, N·s (n_genes,).
     distribution: (n_active x n_bones) share of a gene's impulse that each bone receives.
-    steps: the physics step index of each of the chi impulses (chi,).
+    steps: the physics step index of each of the chi impulses of each burst (n_bursts x chi).
     """
 
     bones: tuple[int, ...]
@@ -35,21 +36,22 @@ class ImpulsePlan:
 
     @property
     def size(self) -> int:
-        """Returns the genome length, one gene per active bone."""
-        return len(self.bones)
+        """Returns the genome length, one gene per active bone per burst."""
+        return len(self.alpha)
 
-    def body_impulses(self, genomes: np.ndarray) -> np.ndarray:
-        """Returns the vertical impulse each bone receives per burst instant, N·s.
+    def body_impulses(self, genomes: np.ndarray, burst: int = 0) -> np.ndarray:
+        """Returns the vertical impulse each bone receives per instant of a burst, N·s.
 
-        genomes: (n x n_active) impulses in N·s. Returns (n x n_bones).
+        genomes: (n x n_genes) impulses in N·s. Returns (n x n_bones).
         """
         genomes = np.asarray(genomes, dtype=float)
         # A fixed-order sum rather than a matrix product: BLAS may sum in a different
         # order for a different batch size, and the rise is chaotic enough that one ulp
         # changes the outcome. A genome's forces must not depend on its batch.
         out = np.zeros((len(genomes), self.distribution.shape[1]))
-        for gene in range(self.size):
-            out += genomes[:, gene, None] * self.distribution[gene]
+        first = burst * len(self.bones)
+        for row in range(len(self.bones)):
+            out += genomes[:, first + row, None] * self.distribution[row]
         return out
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -74,8 +76,9 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
     # Intervals of bones that are not active are ignored, so that a config can change the
     # active bones without deleting the default's per-bone intervals; names are checked.
     intervals = {resolve_bone(skeleton, k, f"forces.intervals.{k}"): v for k, v in forces.intervals.items()}
-    alpha = np.array([intervals.get(b, forces.interval)[0] for b in bones], dtype=float)
-    beta = np.array([intervals.get(b, forces.interval)[1] for b in bones], dtype=float)
+    scale = skeleton.mass / forces.reference_mass  # same velocity change per gene for every body
+    alpha = scale * np.array([intervals.get(b, forces.interval)[0] for b in bones], dtype=float)
+    beta = scale * np.array([intervals.get(b, forces.interval)[1] for b in bones], dtype=float)
 
     n_bones = len(skeleton.bones)
     distribution = np.zeros((len(bones), n_bones))
@@ -86,8 +89,12 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
         total = sum(b.mass for b in group)
         for b in group:
             distribution[row, b.index - 1] = b.mass / total
-    times = forces.tau + forces.dt * np.arange(1, forces.chi + 1)
+    starts = [forces.tau, *forces.extra_bursts]
+    times = np.array(starts)[:, None] + forces.dt * np.arange(1, forces.chi + 1)
     steps = np.floor(times / timestep + 1e-9).astype(int)
-    if len(set(steps.tolist())) != len(steps):
+    if len(set(steps[0].tolist())) != forces.chi:
         raise ConfigError(f"forces.dt: {forces.dt:g} s is shorter than the physics timestep {timestep:g} s")
-    return ImpulsePlan(bones=bones, alpha=alpha, beta=beta, distribution=distribution, steps=steps)
+    n = len(starts)
+    return ImpulsePlan(
+        bones=bones, alpha=np.tile(alpha, n), beta=np.tile(beta, n), distribution=distribution, steps=steps
+    )

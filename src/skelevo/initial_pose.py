@@ -1,12 +1,14 @@
 """§IV's pre-processing: from lying on the floor to seated, once, identically for all.
 
-The scripted motion interpolates the joint angles (and the root's pitch) from the lying
-to the seated pose over ``poses.script_time``, resting on the floor: it is kinematic and
-not part of what evolution learns, as in the paper ("pre-processed and then stored").
-The seated pose then settles under gravity, contacts and the tone holding it for
-``poses.settle_time``; that physical state is where every evaluation starts. It is a
-deterministic function of the config, so it is regenerated rather than shipped, and the
-run directory stores it (``seated_state.npy``) for replay.
+With ``poses.reach = "script"`` the scripted motion interpolates the joint angles (and
+the root's pitch) from the lying to the seated pose over ``poses.script_time``, resting
+on the floor: it is kinematic and not part of what evolution learns, as in the paper
+("pre-processed and then stored"). With ``"placed"`` the start pose is put down directly
+(a seat would be in the script's way; a lying start needs none). The seated pose then
+settles under gravity, contacts and the tone holding it for ``poses.settle_time``; that
+physical state is where every evaluation starts. It is a deterministic function of the
+config, so it is regenerated rather than shipped, and the run directory stores it
+(``seated_state.npy``) for replay.
 """
 
 from __future__ import annotations
@@ -28,16 +30,19 @@ class InitialPose:
 
     script: (frames x nq) qpos of the lying-to-seated motion at the physics timestep,
     followed by the settling. seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0.
-    seated_ctrl, standing_ctrl: (nu,) tone targets of the two poses, rad.
+    seated_ctrl, standing_ctrl, via_ctrl: (nu,) tone targets of the three poses, rad.
     """
 
     script: np.ndarray
     seated_state: np.ndarray
     seated_ctrl: np.ndarray
     standing_ctrl: np.ndarray
+    via_ctrl: np.ndarray
 
 
-def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
+def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
+    """Returns the qpos (nq,) of a config pose on the floor, or raises ConfigError naming
+    ``poses.<key>`` for an unknown joint, a wrong number of angles or one out of range."""
     skeleton = built.skeleton
     for name, angles in pose.joints.items():
         joint = next((j for j in skeleton.joints if j.name == name and j.type == "hinge"), None)
@@ -61,16 +66,17 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the scripted lying-to-seated motion and the settled seated state."""
     model = built.model
     poses = config.poses
-    _checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
-    seated = _checked_pose(built, poses.seated, "seated")
-    standing = _checked_pose(built, poses.standing, "standing")
+    checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
+    seated = checked_pose(built, poses.seated, "seated")
+    standing = checked_pose(built, poses.standing, "standing")
+    via = checked_pose(built, poses.via, "via")
     seated_ctrl = seated[built.actuator_of_qpos]
     standing_ctrl = standing[built.actuator_of_qpos]
 
     h = model.opt.timestep
     frames = max(2, int(round(poses.script_time / h)))
     script = []
-    for s in np.linspace(0.0, 1.0, frames):
+    for s in np.linspace(0.0, 1.0, frames) if poses.reach == "script" else ():
         s = 0.5 - 0.5 * math.cos(math.pi * s)  # ease in and out
         joints = {
             name: [
@@ -95,7 +101,11 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     return InitialPose(
-        script=np.array(script), seated_state=state, seated_ctrl=seated_ctrl, standing_ctrl=standing_ctrl
+        script=np.array(script),
+        seated_state=state,
+        seated_ctrl=seated_ctrl,
+        standing_ctrl=standing_ctrl,
+        via_ctrl=via[built.actuator_of_qpos],
     )
 
 

@@ -1,9 +1,9 @@
-"""The one place that turns a Skeleton into a MuJoCo model (MjSpec -> MjModel).
+"""The one place that turns a Skeleton (and a task's props) into a MuJoCo model (MjSpec -> MjModel).
 
 Every bone is a body with explicit mass and inertia (de Leva, not geometry x density);
 every hinge dof carries a position servo, the body's tone, whose torque is bounded by
-the skeleton's strength. Bodies collide with the floor only, never with each other or
-with other skeletons: each skeleton is simulated in its own MjData.
+the skeleton's strength. Bodies collide with the floor and the props (a seat) only, never
+with each other or with other skeletons: each skeleton is simulated in its own MjData.
 
 Sensors (read in the fitness function, one row per simulation step):
 ``com`` (3, whole-body centre of mass), ``hips`` (3 per hip bone), ``head`` (3),
@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skelevo.config import PhysicsConfig, ToneConfig
+from skelevo.config import PhysicsConfig, SeatConfig, ToneConfig
+from skelevo.errors import ConfigError
 from skelevo.skeleton import Skeleton
 
 FLOOR_GROUP = 1  # contype bit of the floor
@@ -57,8 +58,23 @@ def _quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
 
 
-def build_model(skeleton: Skeleton, physics: PhysicsConfig, tone: ToneConfig) -> BuiltModel:
-    """Returns the compiled MuJoCo model of one skeleton on a floor."""
+@dataclass(frozen=True)
+class Prop:
+    """A box fixed in the world that the skeleton collides with (a seat), metres.
+
+    pos: centre (3,). size: half sizes (3,). friction: sliding friction with the body.
+    """
+
+    name: str
+    pos: tuple[float, float, float]
+    size: tuple[float, float, float]
+    friction: float
+
+
+def build_model(
+    skeleton: Skeleton, physics: PhysicsConfig, tone: ToneConfig, props: tuple[Prop, ...] = ()
+) -> BuiltModel:
+    """Returns the compiled MuJoCo model of one skeleton on a floor, with any props."""
     spec = mujoco.MjSpec()
     spec.modelname = skeleton.name
     spec.compiler.degree = False
@@ -75,6 +91,17 @@ def build_model(skeleton: Skeleton, physics: PhysicsConfig, tone: ToneConfig) ->
     floor.contype = FLOOR_GROUP
     floor.conaffinity = BODY_GROUP
     floor.friction = [physics.friction, 0.005, 0.0001]
+
+    for prop in props:  # in the floor's collision group: the body touches it, nothing else does
+        box = spec.worldbody.add_geom()
+        box.name = prop.name
+        box.type = mujoco.mjtGeom.mjGEOM_BOX
+        box.pos = list(prop.pos)
+        box.size = list(prop.size)
+        box.contype = FLOOR_GROUP
+        box.conaffinity = BODY_GROUP
+        box.friction = [prop.friction, 0.005, 0.0001]
+        box.rgba = [0.55, 0.4, 0.3, 1.0]
 
     bodies: dict[str, mujoco.MjsBody] = {}
     for bone in skeleton.bones:
@@ -215,6 +242,28 @@ def pose_qpos(built: BuiltModel, joints: dict[str, list[float]], root_pitch_deg:
     qpos[1] -= soles[:, 1].mean()
     qpos[2] -= lowest
     return qpos
+
+
+def seat_under_hips(built: BuiltModel, qpos: np.ndarray, seat: SeatConfig) -> Prop:
+    """Returns a seat box standing on the floor whose top touches the lowest point of the
+    skeleton's hip bones in the pose ``qpos`` (nq,), its front edge ``seat.front`` m ahead
+    of the hip joints, centred on them side to side."""
+    model = built.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    hip_ids = {model.body(name).id for name in built.skeleton.hips}
+    top = min(_lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] in hip_ids)
+    if top <= 0.05:
+        raise ConfigError(f"scene.seat: the hips of the start pose are {top:.3f} m above the floor; no room for a seat")
+    centre = np.mean([data.xpos[i] for i in hip_ids], axis=0)
+    front = centre[0] + seat.front
+    return Prop(
+        name="seat",
+        pos=(front - seat.depth / 2, centre[1], top / 2),
+        size=(seat.depth / 2, seat.width / 2, top / 2),
+        friction=seat.friction,
+    )
 
 
 def _lowest_point(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:

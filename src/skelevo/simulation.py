@@ -23,8 +23,8 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.impulses import ImpulsePlan, make_plan
-from skelevo.initial_pose import make_initial_pose
-from skelevo.model import BuiltModel, build_model
+from skelevo.initial_pose import checked_pose, make_initial_pose
+from skelevo.model import BuiltModel, build_model, seat_under_hips
 from skelevo.skeleton import load_skeleton
 
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
@@ -41,6 +41,7 @@ class Scene:
     seated_state: np.ndarray  # (nstate,) mjSTATE_FULLPHYSICS, time 0
     seated_ctrl: np.ndarray  # (nu,) tone targets of the seated pose, rad
     standing_ctrl: np.ndarray  # (nu,) tone targets of the standing pose, rad
+    via_ctrl: np.ndarray  # (nu,) tone targets of poses.via (used when tone.via_time > 0), rad
     script: np.ndarray  # (frames x nq) the scripted lying-to-seated motion and settling
 
     @property
@@ -56,23 +57,34 @@ class Scene:
         model, plan, cfg = self.built.model, self.plan, self.config
         n = len(genomes)
         t = np.arange(nstep) * self.timestep
-        start, ramp = cfg.tone.ramp_start, cfg.tone.ramp_time
-        progress = np.clip((t - start) / ramp, 0.0, 1.0) if ramp > 0 else (t >= start) * 1.0
-        ctrl = self.seated_ctrl + progress[:, None] * (self.standing_ctrl - self.seated_ctrl)
+        start, ramp, via = cfg.tone.ramp_start, cfg.tone.ramp_time, cfg.tone.via_time
+        if via > 0:  # two phases: start pose -> via pose -> standing
+            first = np.clip((t - start) / via, 0.0, 1.0)
+            second = np.clip((t - start - via) / ramp, 0.0, 1.0) if ramp > 0 else (t >= start + via) * 1.0
+            ctrl = (
+                self.seated_ctrl
+                + first[:, None] * (self.via_ctrl - self.seated_ctrl)
+                + second[:, None] * (self.standing_ctrl - self.via_ctrl)
+            )
+        else:
+            progress = np.clip((t - start) / ramp, 0.0, 1.0) if ramp > 0 else (t >= start) * 1.0
+            ctrl = self.seated_ctrl + progress[:, None] * (self.standing_ctrl - self.seated_ctrl)
         controls = np.zeros((n, nstep, model.nu + 6 * model.nbody))
         controls[:, :, : model.nu] = ctrl
         # xfrc layout: per body (world first) force xyz then torque xyz; z force is index 2.
         z_columns = model.nu + 6 * self.built.body_ids + 2
-        forces = plan.body_impulses(genomes) / self.timestep  # N during one step
-        for step in plan.steps:
-            if step < nstep:
-                controls[:, step, z_columns] = forces
+        for burst, steps in enumerate(plan.steps):
+            forces = plan.body_impulses(genomes, burst) / self.timestep  # N during one step
+            for step in steps:
+                if step < nstep:
+                    controls[:, step, z_columns] += forces
         return controls
 
     @property
     def window_steps(self) -> int:
         """Returns the number of steps during which controls change (ramp and burst)."""
-        ramp_end = (self.config.tone.ramp_start + self.config.tone.ramp_time) / self.timestep
+        tone = self.config.tone
+        ramp_end = (tone.ramp_start + tone.via_time + tone.ramp_time) / self.timestep
         return int(max(np.ceil(ramp_end), self.plan.steps.max() + 1))
 
 
@@ -200,9 +212,13 @@ class Simulator:
 
 
 def make_scene(config: Config) -> Scene:
-    """Returns the scene of an experiment: skeleton -> model -> initial pose -> impulses."""
+    """Returns the scene of an experiment: skeleton -> model (and props) -> initial pose -> impulses."""
     skeleton = load_skeleton(config.skeleton)
     built = build_model(skeleton, config.physics, config.tone)
+    if config.scene.seat.enabled:  # placed under the start pose, so the model is built twice
+        seated = checked_pose(built, config.poses.seated, "seated")
+        seat = seat_under_hips(built, seated, config.scene.seat)
+        built = build_model(skeleton, config.physics, config.tone, props=(seat,))
     plan = make_plan(skeleton, config.forces, config.physics.timestep)
     start = make_initial_pose(built, config)
     return Scene(
@@ -212,5 +228,6 @@ def make_scene(config: Config) -> Scene:
         seated_state=start.seated_state,
         seated_ctrl=start.seated_ctrl,
         standing_ctrl=start.standing_ctrl,
+        via_ctrl=start.via_ctrl,
         script=start.script,
     )

@@ -83,9 +83,10 @@ class Skeleton:
     stature: float  # metres
     mass: float  # kilograms
     bones: tuple[Bone, ...]
-    feet: tuple[str, ...]
-    hips: tuple[str, ...]
-    head: str
+    feet: tuple[str, ...]  # bones whose box's sole corners are the feet of Eq. 2 (B1)
+    hips: tuple[str, ...]  # bones whose origins' centroid is the hips of Eq. 3 (B2)
+    head: str  # the bone whose first geom's centre is the head of Eq. 4 (B3)
+    sex: str = ""
 
     def bone(self, key: int | str) -> Bone:
         """Returns the bone with this 1-based index or name."""
@@ -184,6 +185,7 @@ def _parse(data: dict, source: str) -> Skeleton:
             feet=tuple(data["feet"]),
             hips=tuple(data["hips"]),
             head=data["head"],
+            sex=str(data.get("sex", "")),
         )
     except (KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, ConfigError):
@@ -248,8 +250,15 @@ def _locate_skeleton(name_or_path: str) -> tuple[str, str]:
             raise ConfigError(f"{path}: cannot read skeleton file ({exc.strerror})") from None
     res = resources.files("skelevo") / "data" / f"{name_or_path}.skeleton.toml"
     if not res.is_file():
-        raise ConfigError(f"unknown skeleton {name_or_path!r}; shipped: {DEFAULT_SKELETON!r}")
+        shipped = ", ".join(shipped_skeletons())
+        raise ConfigError(f"unknown skeleton {name_or_path!r}; shipped: {shipped} (or a path to a .toml file)")
     return res.read_text(), f"skeleton {name_or_path!r}"
+
+
+def shipped_skeletons() -> list[str]:
+    """Returns the names of the skeletons shipped in ``data/`` (``NAME.skeleton.toml``)."""
+    files = (resources.files("skelevo") / "data").iterdir()
+    return sorted(f.name.removesuffix(".skeleton.toml") for f in files if f.name.endswith(".skeleton.toml"))
 
 
 def skeleton_text(name_or_path: str = DEFAULT_SKELETON) -> str:
@@ -259,7 +268,11 @@ def skeleton_text(name_or_path: str = DEFAULT_SKELETON) -> str:
 
 def load_skeleton(name_or_path: str = DEFAULT_SKELETON) -> Skeleton:
     """Returns a shipped skeleton by name, or the skeleton in a TOML file at a path."""
-    text, source = _locate_skeleton(name_or_path)
+    return parse_skeleton(*_locate_skeleton(name_or_path))
+
+
+def parse_skeleton(text: str, source: str) -> Skeleton:
+    """Returns the skeleton in the TOML text of a skeleton file; errors name ``source``."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

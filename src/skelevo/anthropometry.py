@@ -1,0 +1,459 @@
+"""A skeleton file from stature, mass and sex: de Leva's segment tables applied to the paper's tree.
+
+de Leva (1996), Table 4 (adjusted Zatsiorsky-Seluyanov), gives per sex each segment's
+mass (% of body mass), length (/ stature), centre of mass (% of length from the proximal
+end) and radii of gyration (% of length, sagittal / transverse / longitudinal); see
+``../shared/reference/human-body.md``. The shipped ``adult-male`` file was built from the
+male table at 1.75 m / 73 kg, and ``generate(1.75, 73.0, "male")`` reproduces it.
+
+What the tables do not give, and how it scales (the male's value at 1.75 m / 73 kg):
+- lengths across the body (shoulder and hip spacing, trunk widths, hand and foot sizes)
+  scale with stature; thicknesses (capsule radii, trunk depth) with sqrt(mass / stature),
+  which keeps a limb's density when its mass goes with body mass and its length with
+  stature;
+- joint heights: ankle 0.039 x stature (Winter's landmark); the shoulder 0.022 x stature
+  below the top of the upper trunk (the male's, where Winter puts it at 0.818 x stature);
+- the Clavicles (0.5 kg each) and Hip bones (1.0 kg each), which have no segment of their
+  own, take a share of the upper and lower trunk, scaled with body mass;
+- strength: the female hip, knee and ankle from Anderson et al. 2007's female values, the
+  male's from its male values, both scaled by mass x stature (T = C1 m g h); every other
+  torque limit, and the tone's stiffness kp, is the male's scaled by mass x stature, so
+  the tone holds the same angles against gravity;
+- joint ranges and axes are the same for every body.
+
+``neck=True`` gives a skeleton of another topology: the vertex-C7 segment split into a
+Neck bone (C7 to the skull base, 25 % of its length, 15 % of its mass: an estimate, as
+de Leva's head includes the neck) and the Head, each with a 3-dof joint of half the range
+and twice the stiffness, so that the two in series bend as far and as stiffly as one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+Sex = Literal["male", "female"]
+
+REFERENCE_STATURE, REFERENCE_MASS = 1.75, 73.0  # m, kg: the shipped male, whose numbers below are
+REFERENCE_MASS_STATURE = REFERENCE_STATURE * REFERENCE_MASS  # kg m, the strength and stiffness scale
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One row of de Leva's Table 4 for one sex: mass %, length / stature, CoM % from
+    the proximal end, radii of gyration % of length (sagittal, transverse, longitudinal)."""
+
+    mass_pct: float
+    length: float
+    com_pct: float
+    gyration_pct: tuple[float, float, float]
+
+
+DE_LEVA: dict[Sex, dict[str, Segment]] = {
+    "male": {
+        "head": Segment(6.94, 0.1395, 50.0, (30.3, 31.5, 26.1)),
+        "upper_trunk": Segment(15.96, 0.0980, 30.0, (71.6, 45.4, 65.9)),
+        "mid_trunk": Segment(16.33, 0.1238, 45.0, (48.2, 38.3, 46.8)),
+        "lower_trunk": Segment(11.17, 0.0837, 61.2, (61.5, 55.1, 58.7)),
+        "upper_arm": Segment(2.71, 0.1618, 57.7, (28.5, 26.9, 15.8)),
+        "lower_arm": Segment(1.62, 0.1545, 45.7, (27.6, 26.5, 12.1)),
+        "hand": Segment(0.61, 0.0495, 79.0, (62.8, 51.3, 40.1)),
+        "thigh": Segment(14.16, 0.2425, 41.0, (32.9, 32.9, 14.9)),
+        "shank": Segment(4.33, 0.2529, 44.0, (25.1, 24.6, 10.2)),
+        "foot": Segment(1.37, 0.1482, 44.2, (25.7, 24.5, 12.4)),
+    },
+    "female": {
+        "head": Segment(6.68, 0.1405, 48.4, (27.1, 29.5, 26.1)),
+        "upper_trunk": Segment(15.45, 0.0821, 20.8, (74.6, 50.2, 71.8)),
+        "mid_trunk": Segment(14.65, 0.1183, 45.1, (43.3, 35.4, 41.5)),
+        "lower_trunk": Segment(12.47, 0.1046, 49.2, (43.3, 40.2, 44.4)),
+        "upper_arm": Segment(2.55, 0.1586, 57.5, (27.8, 26.0, 14.8)),
+        "lower_arm": Segment(1.38, 0.1523, 45.6, (26.1, 25.7, 9.4)),
+        "hand": Segment(0.56, 0.0450, 74.7, (53.1, 45.4, 33.5)),
+        "thigh": Segment(14.78, 0.2124, 36.1, (36.9, 36.4, 16.2)),
+        "shank": Segment(4.81, 0.2528, 43.5, (26.7, 26.3, 9.2)),
+        "foot": Segment(1.29, 0.1316, 40.1, (29.9, 27.9, 13.9)),
+    },
+}
+
+# Anderson et al. 2007 peak isometric torques, N·m, and the body they were given for.
+LEG_STRENGTH: dict[Sex, tuple[float, dict[str, tuple[float, float]]]] = {
+    "male": (73.0 * 1.75, {"Hip": (202, 142), "Knee": (204, 109), "Ankle": (119, 41)}),
+    "female": (60.0 * 1.65, {"Hip": (176, 123), "Knee": (154, 78), "Ankle": (101, 26)}),
+}
+
+# Every hinge dof of the paper's joints: axis (left side; the right mirrors x and z),
+# range in degrees, strength (negative, positive direction) N·m and kp N·m/rad for the
+# shipped male. The first dof of Hip, Knee and Ankle takes its strength from LEG_STRENGTH.
+JOINT_DOFS: dict[str, list[tuple[tuple[int, int, int], tuple[float, float], tuple[float, float], float]]] = {
+    "Spine2": [((0, 1, 0), (-25, 50), (250, 200), 600), ((1, 0, 0), (-20, 20), (150, 150), 600),
+               ((0, 0, 1), (-20, 20), (80, 80), 300)],
+    "Spine3": [((0, 1, 0), (-20, 30), (200, 150), 600), ((1, 0, 0), (-20, 20), (150, 150), 600),
+               ((0, 0, 1), (-25, 25), (80, 80), 300)],
+    "Shoulder": [((0, -1, 0), (-50, 170), (127, 91), 150), ((1, 0, 0), (-10, 150), (90, 90), 150),
+                 ((0, 0, 1), (-80, 80), (50, 50), 60)],
+    "Elbow": [((0, -1, 0), (0, 145), (70, 101), 100)],
+    "Wrist": [((0, -1, 0), (-70, 80), (16, 39), 15), ((1, 0, 0), (-20, 30), (16, 16), 15)],
+    "Hip": [((0, -1, 0), (-20, 125), (202, 142), 600), ((1, 0, 0), (-25, 45), (150, 150), 400),
+            ((0, 0, 1), (-40, 45), (60, 60), 200)],
+    "Knee": [((0, 1, 0), (0, 135), (204, 109), 600)],
+    "Ankle": [((0, -1, 0), (-45, 20), (119, 41), 600), ((1, 0, 0), (-25, 35), (60, 60), 200)],
+    "Neck": [((0, 1, 0), (-60, 60), (50, 50), 150), ((1, 0, 0), (-45, 45), (40, 40), 100),
+             ((0, 0, 1), (-70, 70), (30, 30), 60)],
+}  # fmt: skip
+
+NECK_LENGTH_SHARE, NECK_MASS_SHARE = 0.25, 0.15  # of the vertex-C7 segment (estimates)
+NECK_GYRATION_PCT = (30.0, 30.0, 25.0)  # % of the neck's length; a short cylinder (estimate)
+
+
+def _r(x: float) -> float:
+    return round(float(x), 4)
+
+
+def _vec(*xs: float) -> list[float]:
+    return [_r(x) for x in xs]
+
+
+def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, neck: bool = False) -> dict:
+    """Returns a skeleton document (the dict a .skeleton.toml file holds) for this body.
+
+    stature: m (1.0-2.3). mass: kg (20-200). Raises ValueError outside those ranges.
+    """
+    if sex not in DE_LEVA:
+        raise ValueError(f"sex must be 'male' or 'female', found {sex!r}")
+    if not (1.0 <= stature <= 2.3 and 20.0 <= mass <= 200.0):
+        raise ValueError(f"stature {stature:g} m and mass {mass:g} kg: expected 1.0-2.3 m and 20-200 kg")
+    seg = DE_LEVA[sex]
+    s = stature / REFERENCE_STATURE  # lengths
+    w = math.sqrt((mass / REFERENCE_MASS) / s)  # thicknesses
+    kg = mass / REFERENCE_MASS  # the small bones' masses
+    torque = mass * stature / REFERENCE_MASS_STATURE
+    leg_reference, leg_strength = LEG_STRENGTH[sex]
+    leg_torque = mass * stature / leg_reference
+
+    def length(key: str) -> float:
+        return seg[key].length * stature
+
+    # de Leva's percentages sum to 100 +- 0.01 (rounding); normalised, the bones weigh ``mass``.
+    limbs = ("upper_arm", "lower_arm", "hand", "thigh", "shank", "foot")
+    total_pct = sum(seg[k].mass_pct for k in seg) + sum(seg[k].mass_pct for k in limbs)
+
+    def seg_mass(key: str) -> float:
+        return seg[key].mass_pct / total_pct * mass
+
+    def gyration(key: str, axes: tuple[int, int, int] = (0, 1, 2)) -> list[float]:
+        return _vec(*(seg[key].gyration_pct[a] / 100 * length(key) for a in axes))
+
+    def distal_com(key: str) -> float:  # distance of the CoM from the distal end, m
+        return (1 - seg[key].com_pct / 100) * length(key)
+
+    def proximal_com(key: str) -> float:
+        return seg[key].com_pct / 100 * length(key)
+
+    def joint(joint_name: str, kind: str, side: int = 1, *, range_scale=1.0, kp_scale=1.0) -> dict:
+        dofs = []
+        for k, (axis, rng, strength, kp) in enumerate(JOINT_DOFS[kind]):
+            axis = (axis[0] * side, axis[1], axis[2] * side)
+            if k == 0 and kind in leg_strength:
+                limits = [_r(t * leg_torque) for t in leg_strength[kind]]
+            else:
+                limits = [_r(t * torque) for t in strength]
+            dofs.append(
+                {
+                    "axis": list(axis),
+                    "range": [_r(rng[0] * range_scale), _r(rng[1] * range_scale)],
+                    "strength": limits,
+                    "kp": _r(kp * torque * kp_scale),
+                }
+            )
+        return {"name": joint_name, "dofs": dofs}
+
+    ankle_height = 0.039 * stature
+    hip_height = ankle_height + length("shank") + length("thigh")
+    c7_height = stature - length("head")
+    spine3_length = c7_height - hip_height - length("lower_trunk") - length("mid_trunk")  # to C7
+    # The shoulder 0.022 x stature below the suprasternale: the male's drop, from Winter's
+    # shoulder height 0.818 x stature. Winter's landmarks are not by sex, and the female's
+    # longer de Leva trunk would put her shoulders above the sternum at 0.818.
+    clavicle_end = (0.0, 0.17 * s, -0.022 * stature)
+
+    bones: list[dict] = [
+        {
+            "name": "Spine1",  # lower trunk, navel to mid-hip; frame at the mid-hip point
+            "parent": "",
+            "offset": _vec(0, 0, hip_height),
+            "mass": _r(seg_mass("lower_trunk") - 2 * 1.0 * kg),
+            "com": _vec(0, 0, distal_com("lower_trunk")),
+            "gyration": gyration("lower_trunk"),
+            "joint": {"name": "Spine1", "type": "free"},
+            "geoms": [{"type": "box", "pos": _vec(-0.01 * s, 0, 0.04 * s), "size": _vec(0.09 * w, 0.14 * s, 0.10 * s)}],
+        },
+        {
+            "name": "Spine2",  # mid trunk, xiphoid to navel
+            "parent": "Spine1",
+            "offset": _vec(0, 0, length("lower_trunk")),
+            "mass": _r(seg_mass("mid_trunk")),
+            "com": _vec(0, 0, distal_com("mid_trunk")),
+            "gyration": gyration("mid_trunk"),
+            "joint": joint("Spine2", "Spine2"),
+            "geoms": [
+                {
+                    "type": "box",
+                    "pos": _vec(0, 0, length("mid_trunk") / 2),
+                    "size": _vec(0.095 * w, 0.14 * s, length("mid_trunk") / 2),
+                }
+            ],
+        },
+        {
+            "name": "Spine3",  # upper trunk, suprasternale to xiphoid, extended to C7 height
+            "parent": "Spine2",
+            "offset": _vec(0, 0, length("mid_trunk")),
+            "mass": _r(seg_mass("upper_trunk") - 2 * 0.5 * kg),
+            "com": _vec(0, 0, distal_com("upper_trunk")),
+            "gyration": gyration("upper_trunk"),
+            "joint": joint("Spine3", "Spine3"),
+            "geoms": [
+                {
+                    "type": "box",
+                    "pos": _vec(0, 0, spine3_length / 2),
+                    "size": _vec(0.10 * w, 0.16 * s, spine3_length / 2),
+                }
+            ],
+        },
+    ]
+    for prefix, side in (("L", 1), ("R", -1)):
+        bones += [
+            {
+                "name": f"{prefix}-Clavicle",
+                "parent": "Spine3",
+                "offset": _vec(0, side * 0.02 * s, length("upper_trunk")),
+                "mass": _r(0.5 * kg),
+                "com": _vec(0, side * clavicle_end[1] / 2, clavicle_end[2] / 2),
+                "gyration": _vec(0.03 * s, 0.01 * s, 0.03 * s),
+                "geoms": [
+                    {
+                        "type": "capsule",
+                        "fromto": _vec(0, 0, 0, 0, side * clavicle_end[1], clavicle_end[2]),
+                        "size": _vec(0.025 * w),
+                    }
+                ],
+            },
+            {
+                "name": f"{prefix}-UpperArm",
+                "parent": f"{prefix}-Clavicle",
+                "offset": _vec(0, side * clavicle_end[1], clavicle_end[2]),
+                "mass": _r(seg_mass("upper_arm")),
+                "com": _vec(0, 0, -proximal_com("upper_arm")),
+                "gyration": gyration("upper_arm"),
+                "joint": joint(f"{prefix}-Shoulder", "Shoulder", side),
+                "geoms": [_capsule(0.02 * s, length("upper_arm") - 0.02 * s, 0.045 * w)],
+            },
+            {
+                "name": f"{prefix}-LowerArm",
+                "parent": f"{prefix}-UpperArm",
+                "offset": _vec(0, 0, -length("upper_arm")),
+                "mass": _r(seg_mass("lower_arm")),
+                "com": _vec(0, 0, -proximal_com("lower_arm")),
+                "gyration": gyration("lower_arm"),
+                "joint": joint(f"{prefix}-Elbow", "Elbow", side),
+                "geoms": [_capsule(0.02 * s, length("lower_arm") - 0.02 * s, 0.035 * w)],
+            },
+            {
+                "name": f"{prefix}-Hand",
+                "parent": f"{prefix}-LowerArm",
+                "offset": _vec(0, 0, -length("lower_arm")),
+                "mass": _r(seg_mass("hand")),
+                "com": _vec(0, 0, -proximal_com("hand")),
+                "gyration": gyration("hand"),
+                "joint": joint(f"{prefix}-Wrist", "Wrist", side),
+                "geoms": [{"type": "box", "pos": _vec(0, 0, -0.06 * s), "size": _vec(0.02 * w, 0.045 * s, 0.06 * s)}],
+            },
+            {
+                "name": f"{prefix}-Hip",
+                "parent": "Spine1",
+                "offset": _vec(0, side * 0.09 * s, 0),
+                "mass": _r(1.0 * kg),
+                "com": _vec(-0.04 * s, 0, -0.03 * s),
+                "gyration": _vec(0.05 * s, 0.05 * s, 0.05 * s),
+                "geoms": [{"type": "sphere", "pos": _vec(-0.05 * s, 0, -0.04 * s), "size": _vec(0.075 * w)}],
+            },
+            {
+                "name": f"{prefix}-UpperLeg",
+                "parent": f"{prefix}-Hip",
+                "offset": [0.0, 0.0, 0.0],
+                "mass": _r(seg_mass("thigh")),
+                "com": _vec(0, 0, -proximal_com("thigh")),
+                "gyration": gyration("thigh"),
+                "joint": joint(f"{prefix}-Hip", "Hip", side),
+                "geoms": [_capsule(0.05 * s, length("thigh") - 0.044 * s, 0.07 * w)],
+            },
+            {
+                "name": f"{prefix}-LowerLeg",
+                "parent": f"{prefix}-UpperLeg",
+                "offset": _vec(0, 0, -length("thigh")),
+                "mass": _r(seg_mass("shank")),
+                "com": _vec(0, 0, -proximal_com("shank")),
+                "gyration": gyration("shank"),
+                "joint": joint(f"{prefix}-Knee", "Knee"),
+                "geoms": [_capsule(0.03 * s, length("shank") - 0.043 * s, 0.05 * w)],
+            },
+            _foot(
+                prefix,
+                side,
+                seg,
+                stature,
+                s,
+                w,
+                seg_mass("foot"),
+                ankle_height,
+                joint(f"{prefix}-Ankle", "Ankle", side),
+            ),
+        ]
+    bones += _head(seg, stature, s, seg_mass("head"), neck, joint)
+    for index, bone in enumerate(bones, 1):
+        bone["index"] = index
+    sex_word = "female" if sex == "female" else "male"
+    return {
+        "name": name or f"{sex_word}-{stature:g}m-{mass:g}kg" + ("-neck" if neck else ""),
+        "stature": _r(stature),
+        "mass": _r(mass),
+        "sex": sex,
+        "feet": ["L-Foot", "R-Foot"],
+        "hips": ["L-Hip", "R-Hip"],
+        "head": "Head",
+        "bones": [{"index": b.pop("index"), **b} for b in bones],
+    }
+
+
+def _capsule(start: float, end: float, radius: float) -> dict:
+    """Returns a capsule hanging down the bone's z axis from -start to -end, m."""
+    return {"type": "capsule", "fromto": _vec(0, 0, -start, 0, 0, -end), "size": _vec(radius)}
+
+
+def _foot(prefix, side, seg, stature, s, w, foot_mass, ankle_height, joint) -> dict:
+    foot = seg["foot"]
+    foot_length = foot.length * stature
+    heel = 0.06 / 0.259 * foot_length  # heel behind the ankle, the male's share of foot length
+    half_height = 0.030 / 0.06825 * ankle_height  # the sole lies at the floor when standing
+    return {
+        "name": f"{prefix}-Foot",
+        "parent": f"{prefix}-LowerLeg",
+        "offset": _vec(0, 0, -seg["shank"].length * stature),
+        "mass": _r(foot_mass),
+        "com": _vec(-heel + foot.com_pct / 100 * foot_length, 0, -0.035 * s),
+        # The foot lies along x: its longitudinal radius is about x, sagittal about z.
+        "gyration": _vec(*(foot.gyration_pct[a] / 100 * foot_length for a in (2, 1, 0))),
+        "joint": joint,
+        "geoms": [
+            {
+                "type": "box",
+                "pos": _vec(foot_length / 2 - heel, 0, -(ankle_height - half_height)),
+                "size": _vec(foot_length / 2, 0.0475 * s, half_height),
+            }
+        ],
+    }
+
+
+def _head(seg, stature, s, head_mass, neck, joint) -> list[dict]:
+    head = seg["head"]
+    length = head.length * stature
+    com_from_c7 = (1 - head.com_pct / 100) * length
+    sphere_z, radius = 0.144 / 0.244 * length, 0.10 / 0.244 * length  # the male's skull in its segment
+    gyr = [g / 100 * length for g in head.gyration_pct]
+    if not neck:
+        return [
+            {
+                "name": "Head",  # vertex to C7; frame at the neck joint (C7 height)
+                "parent": "Spine3",
+                "offset": _vec(0, 0, _spine3_length(seg, stature)),
+                "mass": _r(head_mass),
+                "com": _vec(0, 0, com_from_c7),
+                "gyration": _vec(*gyr),
+                "joint": joint("Neck", "Neck"),
+                "geoms": [{"type": "sphere", "pos": _vec(0.01 * s, 0, sphere_z), "size": _vec(radius)}],
+            }
+        ]
+    # Split: the neck a uniform rod from C7, the head the rest, keeping the segment's
+    # centre of mass and its inertia about that point (parallel axes).
+    neck_length, neck_mass = NECK_LENGTH_SHARE * length, NECK_MASS_SHARE * head_mass
+    skull_mass = head_mass - neck_mass
+    neck_com = neck_length / 2
+    skull_com = (head_mass * com_from_c7 - neck_mass * neck_com) / skull_mass  # from C7
+    neck_gyr = [g / 100 * neck_length for g in NECK_GYRATION_PCT]
+    skull_gyr = []
+    for axis in range(3):
+        total = head_mass * gyr[axis] ** 2
+        lever_neck = 0.0 if axis == 2 else (com_from_c7 - neck_com) ** 2
+        lever_skull = 0.0 if axis == 2 else (skull_com - com_from_c7) ** 2
+        rest = total - neck_mass * (neck_gyr[axis] ** 2 + lever_neck) - skull_mass * lever_skull
+        skull_gyr.append(math.sqrt(rest / skull_mass))
+    return [
+        {
+            "name": "Neck",  # C7 to the skull base
+            "parent": "Spine3",
+            "offset": _vec(0, 0, _spine3_length(seg, stature)),
+            "mass": _r(neck_mass),
+            "com": _vec(0, 0, neck_com),
+            "gyration": _vec(*neck_gyr),
+            "joint": joint("Neck", "Neck", range_scale=0.5, kp_scale=2.0),
+            "geoms": [{"type": "capsule", "fromto": _vec(0, 0, 0, 0, 0, neck_length), "size": _vec(0.05 * s)}],
+        },
+        {
+            "name": "Head",  # skull base to vertex; frame at the upper neck joint
+            "parent": "Neck",
+            "offset": _vec(0, 0, neck_length),
+            "mass": _r(skull_mass),
+            "com": _vec(0, 0, skull_com - neck_length),
+            "gyration": _vec(*skull_gyr),
+            "joint": joint("Head", "Neck", range_scale=0.5, kp_scale=2.0),
+            "geoms": [{"type": "sphere", "pos": _vec(0.01 * s, 0, sphere_z - neck_length), "size": _vec(radius)}],
+        },
+    ]
+
+
+def _spine3_length(seg, stature) -> float:
+    """Returns the length of Spine3, from the xiphoid to C7, m."""
+    hip_height = (0.039 + seg["shank"].length + seg["thigh"].length) * stature
+    return (
+        stature
+        - seg["head"].length * stature
+        - hip_height
+        - (seg["lower_trunk"].length + seg["mid_trunk"].length) * stature
+    )
+
+
+def _inline(value) -> str:
+    """Returns a value as inline TOML: numbers, strings, arrays and inline tables."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string of printable text is a TOML basic string
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_inline(v)}" for k, v in value.items()) + " }"
+    return "[" + ", ".join(_inline(v) for v in value) + "]"
+
+
+def to_toml(document: dict) -> str:
+    """Returns a skeleton document as the text of a .skeleton.toml file, laid out as the
+    shipped ones: one ``[[bones]]`` table per bone, a joint's dofs one per line."""
+    lines = [
+        f"# {document['name']}: the paper's skeleton for a {document['sex']} of {document['stature']:g} m "
+        f"and {document['mass']:g} kg,",
+        "# generated by `skelevo skeleton` from de Leva (1996) Table 4 (see skelevo/anthropometry.py).",
+        "# Frames at each bone's proximal joint, x forward, y left, z up. Units: m, kg, degrees, N·m.",
+        "",
+    ]
+    lines += [f"{k} = {_inline(v)}" for k, v in document.items() if k != "bones"]
+    for bone in document["bones"]:
+        lines += ["", "[[bones]]"]
+        lines += [f"{k} = {_inline(v)}" for k, v in bone.items() if k != "joint" or "dofs" not in v]
+        joint = bone.get("joint")
+        if joint is not None and "dofs" in joint:
+            lines += ["[bones.joint]", f"name = {_inline(joint['name'])}", "dofs = ["]
+            lines += [f"  {_inline(d)}," for d in joint["dofs"]]
+            lines.append("]")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,173 @@
+import tomllib
+
+import mujoco
+import numpy as np
+import pytest
+
+from skelevo.anthropometry import DE_LEVA, generate, to_toml
+from skelevo.cli import main
+from skelevo.config import load_config, parse_config
+from skelevo.errors import ConfigError
+from skelevo.impulses import make_plan
+from skelevo.model import build_model
+from skelevo.simulation import make_scene
+from skelevo.skeleton import load_skeleton, parse_skeleton, shipped_skeletons, skeleton_text
+from skelevo.tasks import shipped_tasks
+
+SHIPPED_BODIES = {  # name: (stature m, mass kg, sex, neck)
+    "adult-male": (1.75, 73.0, "male", False),
+    "adult-female": (1.62, 58.0, "female", False),
+    "adult-male-neck": (1.75, 73.0, "male", True),
+}
+
+
+def _close(a, b, path=""):
+    """Asserts two parsed skeleton documents agree, numbers within 1 mm / 15 g / 0.2 %."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for key in a:
+            _close(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float | int) and not isinstance(a, bool):
+        assert abs(a - b) <= 0.015 + 0.002 * abs(a), f"{path}: {a} != {b}"
+    else:
+        assert a == b, path
+
+
+def test_the_generator_at_the_males_stature_and_mass_reproduces_the_shipped_male():
+    generated = tomllib.loads(to_toml(generate(1.75, 73.0, "male", name="adult-male")))
+    _close(tomllib.loads(skeleton_text("adult-male")), generated)
+
+
+@pytest.mark.parametrize("name", ["adult-female", "adult-male-neck"])
+def test_the_other_shipped_skeletons_are_exactly_what_the_generator_writes(name):
+    stature, mass, sex, neck = SHIPPED_BODIES[name]
+    assert skeleton_text(name) == to_toml(generate(stature, mass, sex, name=name, neck=neck))
+
+
+def test_every_shipped_skeleton_is_listed_and_names_its_feet_hips_and_head():
+    assert shipped_skeletons() == sorted(SHIPPED_BODIES)
+    for name in SHIPPED_BODIES:
+        skeleton = load_skeleton(name)
+        assert skeleton.feet == ("L-Foot", "R-Foot") and skeleton.hips == ("L-Hip", "R-Hip")
+        assert skeleton.head == "Head"
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_BODIES))
+def test_a_generated_body_weighs_its_mass_stands_as_tall_as_its_stature_and_has_de_levas_thighs(name, config):
+    stature, mass, sex, _ = SHIPPED_BODIES[name]
+    skeleton = load_skeleton(name)
+    assert abs(sum(b.mass for b in skeleton.bones) - mass) < 1e-3
+    thigh_share = skeleton.bone("L-UpperLeg").mass / mass
+    assert abs(thigh_share - DE_LEVA[sex]["thigh"].mass_pct / 100) < 1e-3
+    built = build_model(skeleton, config.physics, config.tone)
+    data = mujoco.MjData(built.model)
+    mujoco.mj_forward(built.model, data)
+    head = built.model.geom_bodyid == built.model.body("Head").id
+    top = (data.geom_xpos[head, 2] + built.model.geom_size[head, 0]).max()
+    soles = data.sensordata[built.sensors.soles].reshape(-1, 3)[:, 2]
+    assert abs(top - stature) < 0.005 and np.abs(soles).max() < 1e-3  # head top at stature, soles on the floor
+
+
+def test_the_neck_bone_keeps_the_head_segments_mass_and_centre_of_mass():
+    plain = parse_skeleton(to_toml(generate(1.75, 73.0, "male")), "generated")
+    split = load_skeleton("adult-male-neck")
+    assert len(split.bones) == 21 and split.bone("Head").parent == "Neck"
+    head = plain.bone("Head")
+    neck, skull = split.bone("Neck"), split.bone("Head")
+    assert abs(neck.mass + skull.mass - head.mass) < 1e-3
+    combined = (neck.mass * neck.com[2] + skull.mass * (skull.offset[2] + skull.com[2])) / (neck.mass + skull.mass)
+    assert abs(combined - head.com[2]) < 1e-3
+
+
+def test_a_lighter_body_gets_intervals_scaled_by_its_mass(config):
+    male = make_plan(load_skeleton("adult-male"), config.forces, config.physics.timestep)
+    female = make_plan(load_skeleton("adult-female"), config.forces, config.physics.timestep)
+    assert np.allclose(female.alpha, male.alpha * 58.0 / 73.0) and np.allclose(female.beta, male.beta * 58.0 / 73.0)
+
+
+def test_the_skeleton_command_writes_a_loadable_file_and_refuses_impossible_bodies(tmp_path, capsys):
+    out = tmp_path / "small.skeleton.toml"
+    assert main(["skeleton", "--stature", "1.5", "--mass", "45", "--sex", "female", "--out", str(out)]) == 0
+    assert load_skeleton(str(out)).mass == 45.0
+    assert main(["skeleton", "--stature", "3.5", "--mass", "45", "--sex", "female", "--out", str(tmp_path / "x.toml")])
+    assert "expected 1.0-2.3 m" in capsys.readouterr().err and not (tmp_path / "x.toml").exists()
+    assert main(["skeleton", "--list"]) == 0
+    listed = capsys.readouterr().out
+    assert all(name in listed for name in SHIPPED_BODIES)
+
+
+def test_the_shipped_tasks_are_listed_and_the_default_is_the_papers_floor_sit(capsys):
+    assert {"floor-sit", "chair", "supine"} <= set(shipped_tasks())
+    assert main(["task", "--list"]) == 0
+    assert "chair:" in capsys.readouterr().out
+    default = parse_config(tomllib.loads(load_config().to_toml()))
+    assert default.task == "floor-sit" and default == load_config(task="floor-sit")
+    assert not default.scene.seat.enabled and default.poses.reach == "script"
+
+
+def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_to_that_skeleton_only(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('task = "chair"\n[scene.seat]\ndepth = 0.3\n')
+    mine = load_config(path)
+    assert mine.scene.seat.enabled and mine.scene.seat.depth == 0.3
+    assert (
+        load_config(path, task="floor-sit").scene.seat.depth == 0.3
+        and not load_config(task="floor-sit").scene.seat.enabled
+    )
+    female, male = load_config(skeleton="adult-female"), load_config()
+    assert female.poses.seated.root_pitch == 0.0 and male.poses.seated.root_pitch == -10.0
+    assert load_config(skeleton="adult-male-neck").poses.seated == male.poses.seated
+
+
+def test_an_unknown_task_or_a_task_with_foreign_keys_is_one_clear_error(tmp_path):
+    with pytest.raises(ConfigError, match="unknown task 'nope'; shipped: .*chair"):
+        load_config(task="nope")
+    bad = tmp_path / "bad.task.toml"
+    bad.write_text("[evolutions]\npopulation = 4\n")
+    with pytest.raises(ConfigError, match="unknown key 'evolutions'"):
+        load_config(task=str(bad))
+
+
+def test_on_the_chair_the_skeleton_rests_on_the_seat_and_only_its_feet_touch_the_floor():
+    scene = make_scene(load_config(task="chair"))
+    model, data = scene.model, mujoco.MjData(scene.model)
+    mujoco.mj_setState(model, data, scene.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_forward(model, data)
+    seat = model.geom("seat").id
+    touching = {model.body(model.geom_bodyid[c.geom1 if c.geom2 == seat else c.geom2]).name
+                for c in data.contact[: data.ncon] if seat in (c.geom1, c.geom2)}  # fmt: skip
+    assert {"L-Hip", "R-Hip"} <= touching  # the buttocks on the seat (the forearms may rest on it too)
+    feet = {model.body(model.geom_bodyid[c.geom1 if c.geom2 == 0 else c.geom2]).name
+            for c in data.contact[: data.ncon] if 0 in (c.geom1, c.geom2)}  # fmt: skip
+    assert feet == {"L-Foot", "R-Foot"}  # geom 0 is the floor
+    assert np.abs(data.qvel).max() < load_config().physics.static_speed  # settled on it
+
+
+def test_a_generated_file_with_a_broken_bone_is_refused_before_it_is_written():
+    document = generate(1.7, 70.0, "male")
+    document["bones"][3]["parent"] = "Tail"
+    with pytest.raises(ConfigError, match="must be listed before it"):
+        parse_skeleton(to_toml(document), "generated")
+
+
+@pytest.mark.parametrize("task", shipped_tasks())
+def test_no_task_relaxes_the_plausibility_limits_no_throw_and_no_hop(task):
+    fitness = load_config(task=task).fitness
+    assert fitness.max_com_rise == 0.05 and fitness.max_foot_lift == 0.10
+
+
+def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
+    config = load_config(task="supine")
+    plan = make_plan(load_skeleton(), config.forces, config.physics.timestep)
+    n_active = len(config.forces.active_bones)
+    assert plan.size == 2 * n_active and plan.steps.shape == (2, config.forces.chi)
+    assert plan.steps[1, 0] * config.physics.timestep == pytest.approx(
+        1.0 + config.forces.dt, abs=config.physics.timestep
+    )
+    genome = np.zeros((1, plan.size))
+    genome[0, n_active] = 1.0  # the second burst's impulse on the first active bone
+    assert not plan.body_impulses(genome, 0).any() and plan.body_impulses(genome, 1).sum() == pytest.approx(1.0)
