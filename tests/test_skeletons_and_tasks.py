@@ -171,3 +171,4 @@ def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
     genome = np.zeros((1, plan.size))
     genome[0, n_active] = 1.0  # the second burst's impulse on the first active bone
     assert not plan.body_impulses(genome, 0).any() and plan.body_impulses(genome, 1).sum() == pytest.approx(1.0)
+    assert np.allclose(plan.beta[:n_active], 1.35 * plan.beta[n_active:])  # the first phase pushes harder

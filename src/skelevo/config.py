@@ -125,6 +125,9 @@ class ForcesConfig(_Section):
     """Start times of further bursts, s: each is chi impulses dt apart like the first and
     has its own impulse per active bone, so the genome grows by one gene per active bone
     per burst (a rise in two phases)."""
+    burst_scales: list[PositiveFloat] = Field(default_factory=list)
+    """Multiplies the intervals of each burst, the first and then the extra ones (empty:
+    1 for all), so that one phase of a rise can push harder than another."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that
@@ -136,6 +139,13 @@ class ForcesConfig(_Section):
         if not v:
             raise ValueError("must name at least one bone")
         return v
+
+    @model_validator(mode="after")
+    def _one_scale_per_burst(self) -> ForcesConfig:
+        if self.burst_scales and len(self.burst_scales) != 1 + len(self.extra_bursts):
+            n = 1 + len(self.extra_bursts)
+            raise ValueError(f"burst_scales: one per burst ({n}) or none, found {len(self.burst_scales)}")
+        return self
 
     @model_validator(mode="after")
     def _intervals_ordered(self) -> ForcesConfig:

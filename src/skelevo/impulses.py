@@ -94,7 +94,11 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
     steps = np.floor(times / timestep + 1e-9).astype(int)
     if len(set(steps[0].tolist())) != forces.chi:
         raise ConfigError(f"forces.dt: {forces.dt:g} s is shorter than the physics timestep {timestep:g} s")
-    n = len(starts)
+    scales = forces.burst_scales or [1.0] * len(starts)
     return ImpulsePlan(
-        bones=bones, alpha=np.tile(alpha, n), beta=np.tile(beta, n), distribution=distribution, steps=steps
+        bones=bones,
+        alpha=np.concatenate([k * alpha for k in scales]),
+        beta=np.concatenate([k * beta for k in scales]),
+        distribution=distribution,
+        steps=steps,
     )
