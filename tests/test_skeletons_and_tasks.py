@@ -166,7 +166,7 @@ def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
     n_active = len(config.forces.active_bones)
     assert plan.size == 2 * n_active and plan.steps.shape == (2, config.forces.chi)
     assert plan.steps[1, 0] * config.physics.timestep == pytest.approx(
-        1.0 + config.forces.dt, abs=config.physics.timestep
+        1.5 + config.forces.dt, abs=config.physics.timestep
     )
     genome = np.zeros((1, plan.size))
     genome[0, n_active] = 1.0  # the second burst's impulse on the first active bone
