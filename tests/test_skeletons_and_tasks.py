@@ -119,7 +119,7 @@ def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_t
         and not load_config(task="floor-sit").scene.seat.enabled
     )
     female, male = load_config(skeleton="adult-female"), load_config()
-    assert female.poses.seated.root_pitch == 0.0 and male.poses.seated.root_pitch == -10.0
+    assert female.poses.seated.root_pitch == -5.0 and male.poses.seated.root_pitch == -10.0
     assert load_config(skeleton="adult-male-neck").poses.seated == male.poses.seated
 
 
@@ -172,3 +172,17 @@ def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
     genome[0, n_active] = 1.0  # the second burst's impulse on the first active bone
     assert not plan.body_impulses(genome, 0).any() and plan.body_impulses(genome, 1).sum() == pytest.approx(1.0)
     assert np.allclose(plan.beta[:n_active], 1.35 * plan.beta[n_active:])  # the first phase pushes harder
+
+
+def test_the_bone_screen_keeps_the_asked_number_of_distinct_bones_and_a_plan_refuses_auto():
+    from skelevo.bone_screen import screen_bones
+    from skelevo.config import with_overrides
+
+    config = with_overrides(
+        load_config(), {"forces": {"active_bones": "auto", "auto_keep": 4, "screen_vectors": 10}}, "t"
+    )
+    with pytest.raises(ConfigError, match="resolved by skelevo.bone_screen"):
+        make_plan(load_skeleton(), config.forces, config.physics.timestep)
+    chosen, correlation, spent = screen_bones(config, np.random.default_rng(0))
+    assert len(set(chosen)) == 4 and chosen == sorted(chosen) and set(chosen) <= set(range(1, 21))
+    assert spent == 10 and correlation.shape == (20,) and np.isfinite(correlation).all()

@@ -53,6 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--max-iterations", type=_positive_int)
     run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
     run.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
+    run.add_argument("--auto-bones", action="store_true", help="choose the active bones by a sensitivity screen")
     run.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
 
     sub.add_parser("config", help="print the default config as TOML")
@@ -91,8 +92,16 @@ def _config(args: argparse.Namespace) -> Config:
     overrides: dict = {key: getattr(args, key) for key in ("seed", "threads") if getattr(args, key, None) is not None}
     if getattr(args, "max_iterations", None) is not None:
         overrides["evolution"] = {"max_iterations": args.max_iterations}
+    if getattr(args, "auto_bones", False):
+        overrides["forces"] = {"active_bones": "auto"}
     config = load_config(args.config, task=getattr(args, "task", None), skeleton=getattr(args, "skeleton", None))
-    return with_overrides(config, overrides, "command line")
+    config = with_overrides(config, overrides, "command line")
+    if config.forces.active_bones == "auto":
+        from skelevo.bone_screen import with_screened_bones
+
+        config, _, spent = with_screened_bones(config, np.random.default_rng([config.seed, 1]))
+        print(f"skelevo: bone screen: {spent} evaluations chose active bones {config.forces.active_bones}", flush=True)
+    return config
 
 
 def _evaluator(args: argparse.Namespace, config: Config):

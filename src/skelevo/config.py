@@ -103,8 +103,15 @@ class ToneConfig(_Section):
 class ForcesConfig(_Section):
     """Eq. (1): a burst of chi vertical impulses on each active bone."""
 
-    active_bones: list[int | str] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15])
-    """Active bones A_B, by 1-based index or name (paper: [1..7] u [12..15])."""
+    active_bones: list[int | str] | Literal["auto"] = Field(
+        default_factory=lambda: [1, 2, 3, 4, 5, 6, 7, 12, 13, 14, 15]
+    )
+    """Active bones A_B, by 1-based index or name (paper: [1..7] u [12..15]), or "auto":
+    chosen by a sensitivity screen before evolution (skelevo.bone_screen)."""
+    auto_keep: Annotated[int, Field(ge=1, le=1000)] = 11
+    """With active_bones = "auto": how many bones the screen keeps (the paper's hand-chosen set has 11)."""
+    screen_vectors: Annotated[int, Field(ge=10, le=100_000)] = 100
+    """With active_bones = "auto": random vectors over every bone the screen evaluates."""
     chi: Annotated[int, Field(ge=1, le=1000)] = 20
     """Impulses per bone in the burst."""
     dt: PositiveFloat = 0.05

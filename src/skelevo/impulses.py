@@ -70,6 +70,8 @@ def resolve_bone(skeleton: Skeleton, key: int | str, where: str) -> int:
 
 def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> ImpulsePlan:
     """Returns the impulse plan for a skeleton; ``timestep`` in s."""
+    if forces.active_bones == "auto":
+        raise ConfigError('forces.active_bones = "auto" is resolved by skelevo.bone_screen before a plan is made')
     bones = tuple(resolve_bone(skeleton, key, "forces.active_bones") for key in forces.active_bones)
     if len(set(bones)) != len(bones):
         raise ConfigError("forces.active_bones: a bone is listed twice")
