@@ -174,7 +174,7 @@ def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
     assert np.allclose(plan.beta[:n_active], 1.35 * plan.beta[n_active:])  # the first phase pushes harder
 
 
-def test_the_bone_screen_keeps_the_asked_number_of_distinct_bones_and_a_plan_refuses_auto():
+def test_the_bone_screen_keeps_at_most_the_asked_number_of_bones_left_and_right_together_and_a_plan_refuses_auto():
     from skelevo.bone_screen import screen_bones
     from skelevo.config import with_overrides
 
@@ -184,5 +184,7 @@ def test_the_bone_screen_keeps_the_asked_number_of_distinct_bones_and_a_plan_ref
     with pytest.raises(ConfigError, match="resolved by skelevo.bone_screen"):
         make_plan(load_skeleton(), config.forces, config.physics.timestep)
     chosen, correlation, spent = screen_bones(config, np.random.default_rng(0))
-    assert len(set(chosen)) == 4 and chosen == sorted(chosen) and set(chosen) <= set(range(1, 21))
+    assert len(set(chosen)) <= 4 and chosen == sorted(chosen) and set(chosen) <= set(range(1, 21))
+    names = {load_skeleton().bone(i).name for i in chosen}
+    assert all(n.replace("L-", "R-") in names and n.replace("R-", "L-") in names for n in names)  # pairs together
     assert spent == 10 and correlation.shape == (20,) and np.isfinite(correlation).all()

@@ -5,8 +5,9 @@ The paper chooses A_B by hand. ``forces.active_bones = "auto"`` (``skelevo run
 bone active are evaluated, each bone's interval scaled by keep / n_bones so that the
 total impulse is that of a ``keep``-bone vector; the bones are ranked by the Spearman
 correlation of their impulse with -Psi (how much pushing on that bone goes with getting
-closer to the boxes), and the ``forces.auto_keep`` best become the active bones, with
-their intervals from the config. The screen's evaluations count as part of the run's cost.
+closer to the boxes), a left and a right bone together by their mean, and the best
+become the active bones, up to ``forces.auto_keep`` of them, with their intervals from
+the config. The screen's evaluations count as part of the run's cost.
 """
 
 from __future__ import annotations
@@ -42,8 +43,18 @@ def screen_bones(config: Config, rng: np.random.Generator) -> tuple[list[int], n
     g -= g.mean(axis=0)
     p -= p.mean()
     correlation = (g * p[:, None]).sum(axis=0) / np.sqrt((g**2).sum(axis=0) * (p**2).sum() + 1e-300)
-    chosen = sorted(int(i) + 1 for i in np.argsort(-correlation, kind="stable")[:keep])
-    return chosen, correlation, len(genomes)
+    # Left and right bones are kept or dropped together: unequal lifts of the two sides twist
+    # the trunk and the body falls to one side (docs/method.md), and with 100 vectors one
+    # side's correlation alone is mostly noise. A pair scores the mean of its two.
+    groups: dict[str, list[int]] = {}
+    for bone in skeleton.bones:
+        groups.setdefault(bone.name.removeprefix("L-").removeprefix("R-"), []).append(bone.index)
+    ranked = sorted(groups.values(), key=lambda g: -np.mean([correlation[i - 1] for i in g]))
+    chosen: list[int] = []
+    for group in ranked:
+        if len(chosen) + len(group) <= keep:
+            chosen += group
+    return sorted(chosen), correlation, len(genomes)
 
 
 def with_screened_bones(config: Config, rng: np.random.Generator) -> tuple[Config, np.ndarray, int]:
