@@ -1,7 +1,20 @@
+import importlib.util
+import os
+
 import pytest
 
 from skelevo.config import load_config
 from skelevo.evaluator import Evaluator
+
+
+def require_tool(name: str, available: bool, how: str) -> None:
+    """Skips the test when an external tool is missing, with how to get it; fails
+    instead where SKELEVO_REQUIRE_TOOLS=1 (CI, whose .ci/run installs every tool)."""
+    if available:
+        return
+    if os.environ.get("SKELEVO_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"{name} is missing but SKELEVO_REQUIRE_TOOLS=1: {how}")
+    pytest.skip(f"{name} is missing: {how}")
 
 
 @pytest.fixture(scope="session")
@@ -14,3 +27,16 @@ def config():
 def evaluator(config):
     with Evaluator(config, threads=2) as ev:
         yield ev
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One private Ray cluster for the whole session: 2 CPUs, loopback only, no dashboard.
+
+    Yields the connected ray module; the cluster stops when the session ends."""
+    # find_spec, not import: skelevo imports ray itself, after keeping it on loopback
+    require_tool("ray", importlib.util.find_spec("ray") is not None, "pip install -e '.[ray]'")
+    from skelevo.backends.ray import connection
+
+    with connection(None, cpus=2) as ray:
+        yield ray

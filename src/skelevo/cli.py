@@ -1,4 +1,5 @@
-"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``skeleton``, ``task``.
+"""Command line: ``skelevo run``, ``config``, ``evaluate``, ``replay``, ``export``,
+``render``, ``view``, ``bench``, ``skeleton``, ``task``.
 
 Exit status: 0 when every skeleton stands, 1 when a run stopped at the iteration limit
 without that (result.json is still written), 2 for bad input (one line, no traceback),
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
+import shlex
 import sys
 import time
 from datetime import datetime
@@ -20,8 +21,8 @@ import numpy as np
 from skelevo import __version__
 from skelevo.config import Config, default_config_text, load_config, with_overrides
 from skelevo.errors import ConfigError
-from skelevo.skeleton import skeleton_text
 
+BENCH_SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -51,10 +52,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
     run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_positive_int)
-    run.add_argument("--force", action="store_true", help="write into a non-empty --out directory")
+    run.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
+    run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
+    run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
+    run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
+    run.add_argument("--no-export", action="store_true", help="skip best.bvh and best.glb")
+    run.add_argument("--backend", default="threads", help="threads (this process, default) or ray")
+    run.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
+    run.add_argument("--workers", type=_positive_int, help="ray: workers, one CPU each (default: every CPU)")
+    run.add_argument("--batch-size", type=_positive_int, help="ray: genomes per call to a worker")
     run.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
-    run.add_argument("--auto-bones", action="store_true", help="choose the active bones by a sensitivity screen")
     run.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
+    run.add_argument("--auto-bones", action="store_true", help="choose the active bones by a sensitivity screen")
 
     sub.add_parser("config", help="print the default config as TOML")
 
@@ -85,13 +94,59 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
     rp.add_argument("--fps", type=float, default=60.0)
     rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
+
+    ex = sub.add_parser("export", help="write a skeleton's whole motion as best.bvh and best.glb in the run directory")
+    ex.add_argument("run_dir")
+    ex.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    ex.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    ex.add_argument("--fps", type=int, choices=(30, 60), default=30)
+    ex.add_argument(
+        "--population", action="store_true", help="instead: every skeleton of the iteration, side by side, as one .glb"
+    )
+    rd = sub.add_parser("render", help="write run.mp4, filmstrip.png, fitness.png and report.html of a run")
+    rd.add_argument("run_dir")
+    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (default 960; height follows)")
+    rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20), motion in real time")
+    rd.add_argument("--threads", type=_positive_int, help="native threads for the re-simulation")
+
+    vw = sub.add_parser("view", help="replay one skeleton of a run in MuJoCo's interactive viewer")
+    vw.add_argument("run_dir")
+    vw.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
+    vw.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+
+    bench = sub.add_parser("bench", help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run")
+    bench.add_argument("suite", choices=BENCH_SUITES, metavar="SUITE", help=", ".join(BENCH_SUITES))
+    bench.add_argument("--runs", type=_positive_int, help="reproduce: independent runs (default 100: seeds 0..99)")
+    bench.add_argument("--seeds", type=_seed_range, help="reproduce: seeds A:B (A, A+1, ..., B-1)")
+    bench.add_argument("--samples", type=_positive_int, default=1000, help="difficulty: random vectors (default 1000)")
+    bench.add_argument("--seed", type=_positive_int, default=0, help="difficulty, throughput: seed of the vectors")
+    bench.add_argument("--threads", type=_positive_int, help="native threads (default: one per core)")
+    bench.add_argument("--population", type=_positive_int, default=20, help="throughput: genomes per evaluation")
+    bench.add_argument("--repetitions", type=_positive_int, default=5, help="throughput, run: timed repetitions")
+    bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
+    bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
+    bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
+    bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
+    bench.add_argument("--workers", type=_positive_int, help="ray: runs at once (default: the cluster's CPUs)")
     return parser
+
+
+def _seed_range(text: str) -> range:
+    first, sep, last = text.partition(":")
+    try:
+        seeds = range(int(first), int(last))
+    except ValueError:
+        seeds = range(0)
+    if not sep or not seeds or seeds.start < 0:
+        raise argparse.ArgumentTypeError(f"expected A:B with 0 <= A < B (seeds A..B-1), found {text!r}")
+    return seeds
 
 
 def _config(args: argparse.Namespace) -> Config:
     overrides: dict = {key: getattr(args, key) for key in ("seed", "threads") if getattr(args, key, None) is not None}
-    if getattr(args, "max_iterations", None) is not None:
-        overrides["evolution"] = {"max_iterations": args.max_iterations}
+    evolution = {k: getattr(args, k, None) for k in ("max_iterations", "optimizer")}
+    if any(v is not None for v in evolution.values()):
+        overrides["evolution"] = {k: v for k, v in evolution.items() if v is not None}
     if getattr(args, "auto_bones", False):
         overrides["forces"] = {"active_bones": "auto"}
     config = load_config(args.config, task=getattr(args, "task", None), skeleton=getattr(args, "skeleton", None))
@@ -107,36 +162,31 @@ def _config(args: argparse.Namespace) -> Config:
 def _evaluator(args: argparse.Namespace, config: Config):
     """Returns the evaluator, naming the config file in errors found while building it
     (unknown bones or joints, poses outside joint ranges)."""
-    from skelevo.evaluator import Evaluator
+    from skelevo.backends import BackendError, open_evaluator
 
+    options = {key: getattr(args, key, None) for key in ("address", "workers", "batch_size")}
     try:
-        return Evaluator(config)
+        return open_evaluator(config, getattr(args, "backend", "threads"), **options)
+    except BackendError:
+        raise
     except ConfigError as exc:
         raise ConfigError(f"{args.config or 'default config'}: {exc}") from None
 
 
-def _run_dir(args: argparse.Namespace, config: Config) -> Path:
-    if args.out:
-        out = Path(args.out)
-    else:
-        out = Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not args.force:
-        raise ConfigError(f"--out {out}: directory is not empty (use --force to write into it)")
-    return out
+def _run_setup(args: argparse.Namespace) -> tuple[Config, Path, bool]:
+    """Returns the config, the run directory and whether the run there is resumed."""
+    from skelevo import rundir
 
-
-def _machine() -> dict:
-    import mujoco
-
-    return {
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-        "skelevo": __version__,
-        "platform": platform.platform(),
-    }
+    if args.resume:
+        keys = ("config", "seed", "max_iterations", "optimizer", "out")
+        given = [f"--{k.replace('_', '-')}" for k in keys if getattr(args, k) is not None]
+        if given:
+            raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
+        out = Path(args.resume)
+        return rundir.stored_config(out, args.threads), out, True
+    config = _config(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
+    return config, out, rundir.choose(out, config, args.force)
 
 
 def _make_dir(out: Path) -> None:
@@ -150,47 +200,60 @@ def _make_dir(out: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from skelevo.evolution import evolve
-    from skelevo.results import (
-        TABLE_HEADER,
-        print_row,
-        result_record,
-        write_atomic,
-        write_json,
-        write_npy,
-    )
+    from skelevo import rundir
+    from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
+    from skelevo.evolution import evolve, replay
+    from skelevo.optimizers import make_optimizer
+    from skelevo.results import TABLE_HEADER, machine_info, print_row, result_record, write_json
 
-    config = _config(args)
-    out = _run_dir(args, config)
+    config, out, resuming = _run_setup(args)
     started = time.perf_counter()
-    with _evaluator(args, config) as evaluator:  # bad bones or poses fail here, before any file
+    with rundir.interrupts_as_keyboard_interrupt(), _evaluator(args, config) as evaluator:
+        scene = evaluator.scene  # bad bones or poses fail above, before any file
+        backend = evaluator.describe()
+        optimizer = make_optimizer(scene.plan, config.evolution, np.random.default_rng(config.seed))
+        checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
-        scene = evaluator.scene
-        write_atomic(out / "config.toml", config.to_toml().encode())
-        write_atomic(out / "skeleton.toml", skeleton_text(config.skeleton).encode())
-        write_npy(out / "seated_state.npy", scene.seated_state)
+        rundir.start(out, config, scene.seated_state, resuming)
+        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+
+        def timings() -> dict:
+            return {
+                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+                "resumes": earlier["resumes"] + 1,
+            }
+
+        def on_iteration(row, so_far) -> None:
+            save_checkpoint(out, config, optimizer, so_far, timings())
+            print_row(row, sys.stdout)
+
         print(
             f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
             f"active bones {list(scene.plan.bones)}, run directory {out}",
             flush=True,
         )
-        print(TABLE_HEADER, flush=True)
-        result = evolve(
-            evaluator,
-            scene.plan,
-            config.evolution,
-            np.random.default_rng(config.seed),
-            on_iteration=lambda row: print_row(row, sys.stdout),
-        )
-        steps = evaluator.simulator.steps_simulated
-    wall = time.perf_counter() - started
+        try:
+            so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
+            if checkpoint:
+                checkpoint.check_replay(optimizer, so_far)
+                print(f"skelevo: resuming after iteration {so_far.iterations} ({out / CHECKPOINT})", flush=True)
+            print(TABLE_HEADER, flush=True)
+            for row in so_far.history:
+                print_row(row, sys.stdout)
+            result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
+        except KeyboardInterrupt:
+            saved, hint = saved_iteration(out), rundir.resume_hint(out)
+            print(f"skelevo: interrupted; iteration {saved} is saved; resume with: {hint}", file=sys.stderr)
+            return EXIT_INTERRUPTED
     record = result_record(
         config,
         scene.plan,
         result,
         {
-            "timings": {"wall_s": wall, "simulated_steps": steps},
-            "machine": _machine(),
+            "optimizer": optimizer.name,
+            "timings": timings(),
+            "machine": {**machine_info(), **backend},
             "replay": {
                 "config": "config.toml",
                 "skeleton": "skeleton.toml",
@@ -201,53 +264,84 @@ def cmd_run(args: argparse.Namespace) -> int:
         },
     )
     write_json(out / "result.json", record)
+    if not args.no_export:
+        _export_after_run(out)
+    wall = record["timings"]["wall_s"]
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
+    diverged = f", {result.diverged} diverged" if result.diverged else ""
     print(
-        f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations, "
+        f"skelevo: {verdict} after {result.iterations} iterations, {result.evaluations} evaluations{diverged}, "
         f"{wall:.1f} s; wrote {out / 'result.json'}",
         flush=True,
     )
+    if not args.no_render:
+        from skelevo.render import FPS, WIDTH, NoOpenGL
+
+        try:
+            _render(out, width=WIDTH, fps=FPS, threads=config.threads)
+        except NoOpenGL as exc:
+            print(f"skelevo: no video or film strip: {exc}", file=sys.stderr, flush=True)
+    _report(out)
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
 
 
+def _render(run_dir: Path, width: int, fps: float, threads: int | None) -> None:
+    from skelevo.render import render_run
+
+    rendered = render_run(run_dir, width=width, fps=fps, threads=threads)
+    print(
+        f"skelevo: wrote {run_dir / 'run.mp4'} ({sum(rendered.frames_per_iteration)} frames, "
+        f"{rendered.width}x{rendered.height}, {rendered.fps:g} fps) and {run_dir / 'filmstrip.png'} "
+        f"in {rendered.seconds:.1f} s",
+        flush=True,
+    )
+
+
+def _report(run_dir: Path) -> None:
+    from skelevo.report import write_fitness_plot, write_report
+
+    write_fitness_plot(run_dir)
+    print(f"skelevo: wrote {run_dir / 'fitness.png'} and {write_report(run_dir)}", flush=True)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from skelevo.replay import load_result
+
+    if not 1.0 <= args.fps <= 120.0:
+        raise ConfigError(f"--fps: expected 1..120, found {args.fps:g}")
+    if not 64 <= args.width <= 3840:
+        raise ConfigError(f"--width: expected 64..3840 px, found {args.width}")
+    run_dir = Path(args.run_dir)
+    load_result(run_dir)  # a finished run directory, before any work
+    _render(run_dir, width=args.width, fps=args.fps, threads=args.threads)
+    _report(run_dir)
+    return EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from skelevo.viewer import view
+
+    view(Path(args.run_dir), args.skeleton, args.iteration)
+    return EXIT_OK
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from skelevo.evolution import PER_SKELETON
-    from skelevo.results import check_writable_file, skeleton_record, wilson_interval, write_json
+    from skelevo.bench import difficulty_samples
+    from skelevo.results import check_writable_file, write_json
 
     config = _config(args)
     out = Path(args.out)
     check_writable_file(out)
     with _evaluator(args, config) as evaluator:
-        plan = evaluator.plan
-        rng = np.random.default_rng(args.seed)
-        genomes = np.vstack([np.zeros((1, plan.size)), plan.sample(rng, args.random)])
-        samples = []
-        for start in range(0, len(genomes), 100):
-            batch = genomes[start : start + 100]
-            fit = evaluator(batch)
-            metrics = {k: getattr(fit, k) for k in PER_SKELETON}
-            reasons = [fit.reason(j) for j in range(len(batch))]
-            for j in range(len(batch)):
-                kind = "zero" if start + j == 0 else "random"
-                samples.append({"kind": kind, **skeleton_record(metrics, reasons, batch, j)})
-    random_standing = sum(bool(s["standing"]) for s in samples[1:])
-    lo, hi = wilson_interval(random_standing, args.random)
-    summary = {
-        "zero_stands": bool(samples[0]["standing"]),
-        "zero_outcome": samples[0]["outcome"],
-        "random_samples": args.random,
-        "random_standing": random_standing,
-        "random_standing_rate": random_standing / args.random if args.random else 0.0,
-        "random_standing_rate_95ci": [lo, hi],
-        "seed": args.seed,
-    }
-    report = {"summary": summary, "active_bones": list(plan.bones), "samples": samples, "config": config.model_dump()}
-    write_json(out, report)
+        report = difficulty_samples(evaluator, args.random, np.random.default_rng(args.seed))
+    summary = report["summary"] | {"seed": args.seed}
+    write_json(out, {**report, "summary": summary, "config": config.model_dump()})
+    lo, hi = summary["random_standing_rate_95ci"]
     zero = "stands" if summary["zero_stands"] else "does not stand"
     print(
         f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
-        f"{random_standing} of {args.random} random vectors stand "
+        f"{summary['random_standing']} of {args.random} random vectors stand "
         f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}"
     )
     return EXIT_OK
@@ -309,9 +403,114 @@ def cmd_skeleton(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export_after_run(out: Path) -> None:
+    """Writes best.bvh and best.glb; a failure costs the run nothing but one line on stderr."""
+    from skelevo.export import export_motion
+
+    try:
+        export_motion(out)
+    except Exception as exc:  # the run's results are written; the export is a convenience
+        print(f"skelevo: warning: export of the best motion failed ({type(exc).__name__}: {exc})", file=sys.stderr)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from skelevo.export import export_motion, export_population
+
+    if args.population and args.skeleton is not None:
+        raise ConfigError("--population exports every skeleton; leave out --skeleton")
+    if args.population:
+        done = export_population(Path(args.run_dir), args.iteration, args.fps)
+    else:
+        done = export_motion(Path(args.run_dir), args.skeleton, args.iteration, args.fps)
+    sizes = ", ".join(f"{path} ({size / 1024:.0f} KiB)" for path, size in done.files.items())
+    print(
+        f"skelevo: {done.frames} frames at {done.fps} fps, {'standing' if done.standing else 'not all standing'} "
+        f"at the end, {done.seconds:.1f} s; wrote {sizes}"
+    )
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from skelevo import bench
+    from skelevo.results import check_writable_file, write_atomic, write_json
+
+    config = _config(argparse.Namespace(config=args.config, seed=None, threads=None))
+    threads = args.threads if args.threads else (os.cpu_count() or 1)
+    out = Path(args.out) if args.out else Path("runs") / "bench" / f"{args.suite}-{datetime.now():%Y%m%d-%H%M%S}.json"
+    markdown_path = out.with_suffix(".md")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    check_writable_file(out)
+    check_writable_file(markdown_path)
+    if args.runs is not None and args.seeds is not None and args.runs != len(args.seeds):
+        raise ConfigError(f"--runs {args.runs} and --seeds {args.seeds.start}:{args.seeds.stop} disagree; give one")
+    if args.backend == "ray" and args.suite != "reproduce":
+        raise ConfigError(f"--backend ray: only the reproduce suite spreads over a cluster, not {args.suite}")
+    if args.backend != "ray" and (args.address or args.workers):
+        raise ConfigError("--address and --workers need --backend ray")
+    _evaluator(argparse.Namespace(config=args.config), config).close()  # bad bones or poses fail here, in one line
+    started = datetime.now().astimezone()
+    t0 = time.perf_counter()
+    if args.suite == "reproduce":
+        seeds = list(args.seeds if args.seeds is not None else range(args.runs if args.runs is not None else 100))
+
+        def progress(run: dict) -> None:
+            verdict = "success" if run["success"] else "FAILED"
+            print(
+                f"seed {run['seed']:>4}: {verdict} in {run['iterations']:>2} iterations, "
+                f"{run['evaluations']:>4} evaluations, {run['wall_s']:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        map_runs = None
+        if args.backend == "ray":  # one run per Ray task and CPU, each on one native thread
+            from skelevo.backends.ray import map_runs as ray_map_runs
+
+            threads = 1
+
+            def map_runs(function, items):
+                return ray_map_runs(function, items, address=args.address, workers=args.workers)
+
+        results = bench.reproduce(config, seeds, threads, progress, map_runs=map_runs)
+        table = bench.reproduce_markdown(results)
+    elif args.suite == "difficulty":
+        results = bench.difficulty(config, args.samples, args.seed, threads)
+        table = bench.difficulty_markdown(results)
+    elif args.suite in ("throughput", "scaling"):
+        counts = [threads] if args.suite == "throughput" else list(range(1, max(2, os.cpu_count() or 1) + 1))
+        if args.suite == "throughput" and threads != 1:
+            counts = [1, threads]
+        rows = [bench.throughput(config, n, args.population, args.repetitions, args.seed) for n in counts]
+        results = {"by_threads": rows}
+        table = bench.throughput_markdown(rows)
+    else:
+        extra = [] if args.config is None else ["--config", args.config]
+        if args.threads:
+            extra += ["--threads", str(args.threads)]
+        results = bench.run_command(args.repetitions, extra)
+        table = bench.run_markdown(results)
+    record = {
+        "suite": args.suite,
+        "command": "skelevo " + shlex.join(args.argv),
+        "started": started.isoformat(timespec="seconds"),
+        "bench_wall_s": time.perf_counter() - t0,
+        "commit": bench.commit(),
+        "machine": bench.machine(),
+        "threads": threads,
+        "results": results,
+        "markdown": table,
+    }
+    write_json(out, record)
+    write_atomic(markdown_path, table.encode())
+    sys.stdout.write(table)
+    print(f"skelevo: wrote {out} and {markdown_path}", file=sys.stderr)
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)
         if args.command == "config":
             sys.stdout.write(default_config_text())
             return EXIT_OK
@@ -319,6 +518,10 @@ def main(argv: list[str] | None = None) -> int:
             "run": cmd_run,
             "evaluate": cmd_evaluate,
             "replay": cmd_replay,
+            "export": cmd_export,
+            "bench": cmd_bench,
+            "render": cmd_render,
+            "view": cmd_view,
             "skeleton": cmd_skeleton,
             "task": cmd_task,
         }
