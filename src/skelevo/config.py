@@ -450,7 +450,10 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     for key, value in names.items():
         if not isinstance(value, str):
             raise ConfigError(f"{source}: {key}: expected a name or a path, found {value!r}")
-    task_document, task_source = load_task(names["task"])
+    try:
+        task_document, task_source = load_task(names["task"])
+    except ConfigError as exc:  # named where the choice was made: the command line or the file
+        raise ConfigError(f"{'--task' if task else f'{source}: task'}: {exc}") from None
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
     config = with_overrides(config, common, task_source)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")
