@@ -22,7 +22,6 @@ from pathlib import Path
 
 from skelevo.errors import ConfigError
 
-DEFAULT_TASK = "floor-sit"
 TASK_KEYS = {"description", "skeleton", "physics", "poses", "tone", "forces", "fitness", "scene", "evolution"}
 
 
@@ -58,7 +57,8 @@ def load_task(name_or_path: str) -> tuple[dict, str]:
     unknown = sorted(set(data) - TASK_KEYS)
     if unknown:
         raise ConfigError(f"{source}: unknown key {unknown[0]!r}; a task sets {', '.join(sorted(TASK_KEYS))}")
-    if not isinstance(data.get("skeleton", {}), dict):
+    sections = data.get("skeleton", {})
+    if not isinstance(sections, dict) or not all(isinstance(v, dict) for v in sections.values()):
         raise ConfigError(f"{source}: skeleton must be a table of [skeleton.NAME] sections")
     return data, source
 
