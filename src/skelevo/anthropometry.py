@@ -36,7 +36,7 @@ from typing import Literal
 
 Sex = Literal["male", "female"]
 
-REFERENCE_STATURE, REFERENCE_MASS = 1.75, 73.0  # m, kg: the shipped male, whose numbers below are
+REFERENCE_STATURE, REFERENCE_MASS = 1.75, 73.0  # m, kg: the shipped male; the metres and N·m below are his
 REFERENCE_MASS_STATURE = REFERENCE_STATURE * REFERENCE_MASS  # kg m, the strength and stiffness scale
 
 
