@@ -1,12 +1,14 @@
 """§IV's pre-processing: from lying on the floor to seated, once, identically for all.
 
-The scripted motion interpolates the joint angles (and the root's pitch) from the lying
-to the seated pose over ``poses.script_time``, resting on the floor: it is kinematic and
-not part of what evolution learns, as in the paper ("pre-processed and then stored").
-The seated pose then settles under gravity, contacts and the tone holding it for
-``poses.settle_time``; that physical state is where every evaluation starts. It is a
-deterministic function of the config, so it is regenerated rather than shipped, and the
-run directory stores it (``seated_state.npy``) for replay.
+With ``poses.reach = "script"`` the scripted motion interpolates the joint angles (and
+the root's pitch) from the lying to the seated pose over ``poses.script_time``, resting
+on the floor: it is kinematic and not part of what evolution learns, as in the paper
+("pre-processed and then stored"). With ``"placed"`` the start pose is put down directly
+(a seat would be in the script's way; a lying start needs none). The seated pose then
+settles under gravity, contacts and the tone holding it for ``poses.settle_time``; that
+physical state is where every evaluation starts. It is a deterministic function of the
+config, so it is regenerated rather than shipped, and the run directory stores it
+(``seated_state.npy``) for replay.
 """
 
 from __future__ import annotations
@@ -26,10 +28,10 @@ from skelevo.model import BuiltModel, pose_qpos
 class InitialPose:
     """The stored start of every evaluation.
 
-    settling: (frames x nq) qpos of the seated pose settling, at the physics timestep.
-    seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0. seated_ctrl, standing_ctrl:
-    (nu,) tone targets of the two poses, rad. The kinematic lying-to-seated motion that
-    comes before the settling is only needed to show the whole motion: see
+    settling: (frames x nq) qpos of the start pose settling, at the physics timestep.
+    seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0. seated_ctrl, standing_ctrl,
+    via_ctrl: (nu,) tone targets of the three poses, rad. The kinematic lying-to-seated
+    motion that comes before the settling is only needed to show the whole motion: see
     ``lying_to_seated``.
     """
 
@@ -37,9 +39,12 @@ class InitialPose:
     seated_state: np.ndarray
     seated_ctrl: np.ndarray
     standing_ctrl: np.ndarray
+    via_ctrl: np.ndarray
 
 
-def _checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
+def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
+    """Returns the qpos (nq,) of a config pose on the floor, or raises ConfigError naming
+    ``poses.<key>`` for an unknown joint, a wrong number of angles or one out of range."""
     skeleton = built.skeleton
     for name, angles in pose.joints.items():
         joint = next((j for j in skeleton.joints if j.name == name and j.type == "hinge"), None)
@@ -63,9 +68,10 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
     poses = config.poses
-    _checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
-    seated = _checked_pose(built, poses.seated, "seated")
-    standing = _checked_pose(built, poses.standing, "standing")
+    checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
+    seated = checked_pose(built, poses.seated, "seated")
+    standing = checked_pose(built, poses.standing, "standing")
+    via = checked_pose(built, poses.via, "via")
     seated_ctrl = seated[built.actuator_of_qpos]
     standing_ctrl = standing[built.actuator_of_qpos]
 
@@ -84,7 +90,11 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     return InitialPose(
-        settling=np.array(settling), seated_state=state, seated_ctrl=seated_ctrl, standing_ctrl=standing_ctrl
+        settling=np.array(settling),
+        seated_state=state,
+        seated_ctrl=seated_ctrl,
+        standing_ctrl=standing_ctrl,
+        via_ctrl=via[built.actuator_of_qpos],
     )
 
 
@@ -93,6 +103,8 @@ def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
     physics timestep over ``poses.script_time``, resting on the floor. (About 0.8 s of
     Python for the default: computed only when a motion is shown, not for evaluation.)"""
     poses, h = config.poses, built.model.opt.timestep
+    if poses.reach != "script":  # the start pose is placed: no motion before the settling
+        return np.empty((0, built.model.nq))
     frames = max(2, int(round(poses.script_time / h)))
     script = []
     for s in np.linspace(0.0, 1.0, frames):
