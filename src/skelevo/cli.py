@@ -124,6 +124,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--population", type=_positive_int, default=20, help="throughput: genomes per evaluation")
     bench.add_argument("--repetitions", type=_positive_int, default=5, help="throughput, run: timed repetitions")
     bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
+    bench.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
+    bench.add_argument("--task", help="a shipped task name or a .task.toml file")
+    bench.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
     bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
     bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
     bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
@@ -434,7 +437,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from skelevo import bench
     from skelevo.results import check_writable_file, write_atomic, write_json
 
-    config = _config(argparse.Namespace(config=args.config, seed=None, threads=None))
+    config = _config(
+        argparse.Namespace(config=args.config, task=args.task, skeleton=args.skeleton, optimizer=args.optimizer)
+    )
     threads = args.threads if args.threads else (os.cpu_count() or 1)
     out = Path(args.out) if args.out else Path("runs") / "bench" / f"{args.suite}-{datetime.now():%Y%m%d-%H%M%S}.json"
     markdown_path = out.with_suffix(".md")
@@ -484,9 +489,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         results = {"by_threads": rows}
         table = bench.throughput_markdown(rows)
     else:
-        extra = [] if args.config is None else ["--config", args.config]
-        if args.threads:
-            extra += ["--threads", str(args.threads)]
+        options = {"--config": args.config, "--skeleton": args.skeleton, "--task": args.task,
+                   "--optimizer": args.optimizer, "--threads": args.threads}  # fmt: skip
+        extra = [text for key, value in options.items() if value for text in (key, str(value))]
         results = bench.run_command(args.repetitions, extra)
         table = bench.run_markdown(results)
     record = {
