@@ -95,3 +95,23 @@ def test_a_partial_config_may_choose_other_active_bones(tmp_path):
 
 def test_the_shipped_default_file_and_the_typed_defaults_agree():
     assert load_config() == Config()
+
+
+def test_a_resumed_run_refuses_choices_that_belong_to_the_stored_run(tmp_path, capsys):
+    for extra in (["--skeleton", "adult-female"], ["--task", "chair"], ["--auto-bones"], ["--force"]):
+        status, err = _error_of(capsys, ["run", "--resume", str(tmp_path), *extra])
+        assert status == 2 and err.count("\n") == 1 and f"drop {extra[0]}" in err
+
+
+def test_counts_of_zero_and_unknown_skeletons_are_one_line_errors_naming_the_option(tmp_path, capsys):
+    out = tmp_path / "bench" / "b.json"
+    for argv, option in (
+        (["bench", "throughput", "--population", "0", "--out", str(out)], "--population"),
+        (["bench", "run", "--repetitions", "0", "--out", str(out)], "--repetitions"),
+        (["evaluate", "--random", "0", "--out", str(out)], "--random"),
+        (["run", "--skeleton", "nobody", "--out", str(tmp_path / "run")], "--skeleton"),
+        (["bench", "difficulty", "--backend", "ray", "--out", str(out)], "--backend ray"),
+    ):
+        status, err = _error_of(capsys, argv)
+        assert status == 2 and err.count("\n") == 1 and option in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even a directory

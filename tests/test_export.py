@@ -16,9 +16,9 @@ from conftest import require_tool
 from skelevo.cli import main
 from skelevo.config import load_config
 from skelevo.export.bvh import ORDERS, euler_angles
-from skelevo.export.pose_track import TO_Y_UP, quat_to_matrix, sample
+from skelevo.export.pose_track import TO_Y_UP, quat_to_matrix
 from skelevo.model import build_model
-from skelevo.replay import replay
+from skelevo.replay import frames_at, replay
 from skelevo.skeleton import load_skeleton
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,7 +48,7 @@ def simulated_positions(run_dir: Path, skeleton: int | None = None) -> tuple[np.
     built = build_model(load_skeleton(run_dir / "skeleton.toml"), config.physics, config.tone)
     data = mujoco.MjData(built.model)
     positions = []
-    for qpos in sample(motion, FPS):
+    for qpos in frames_at(motion, FPS):
         data.qpos[:] = qpos
         mujoco.mj_kinematics(built.model, data)
         positions.append(data.xpos[built.body_ids] @ TO_Y_UP.T)

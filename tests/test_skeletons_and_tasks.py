@@ -93,7 +93,8 @@ def test_the_skeleton_command_writes_a_loadable_file_and_refuses_impossible_bodi
     out = tmp_path / "small.skeleton.toml"
     assert main(["skeleton", "--stature", "1.5", "--mass", "45", "--sex", "female", "--out", str(out)]) == 0
     assert load_skeleton(str(out)).mass == 45.0
-    assert main(["skeleton", "--stature", "3.5", "--mass", "45", "--sex", "female", "--out", str(tmp_path / "x.toml")])
+    bad = ["skeleton", "--stature", "3.5", "--mass", "45", "--sex", "female", "--out", str(tmp_path / "x.toml")]
+    assert main(bad) == 2
     assert "expected 1.0-2.3 m" in capsys.readouterr().err and not (tmp_path / "x.toml").exists()
     assert main(["skeleton", "--list"]) == 0
     listed = capsys.readouterr().out
@@ -184,7 +185,7 @@ def test_the_bone_screen_keeps_at_most_the_asked_number_of_bones_left_and_right_
     with pytest.raises(ConfigError, match="resolved by skelevo.bone_screen"):
         make_plan(load_skeleton(), config.forces, config.physics.timestep)
     chosen, correlation, spent = screen_bones(config, np.random.default_rng(0))
-    assert len(set(chosen)) <= 4 and chosen == sorted(chosen) and set(chosen) <= set(range(1, 21))
+    assert 1 <= len(set(chosen)) <= 4 and chosen == sorted(chosen) and set(chosen) <= set(range(1, 21))
     names = {load_skeleton().bone(i).name for i in chosen}
     assert all(n.replace("L-", "R-") in names and n.replace("R-", "L-") in names for n in names)  # pairs together
     assert spent == 10 and correlation.shape == (20,) and np.isfinite(correlation).all()

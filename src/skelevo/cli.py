@@ -23,6 +23,7 @@ from skelevo.config import Config, default_config_text, load_config, with_overri
 from skelevo.errors import ConfigError
 
 BENCH_SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
+MAX_THREADS = 1024  # as the config's threads
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -31,13 +32,28 @@ class _Parser(argparse.ArgumentParser):
         raise ConfigError(message)
 
 
-def _positive_int(text: str) -> int:
+def _whole_number(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, found {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, found {value}")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected a number >= {minimum}, found {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    return _whole_number(text, 0)
+
+
+def _count(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def _threads(text: str) -> int:
+    value = _whole_number(text, 0)
+    if value > MAX_THREADS:
+        raise argparse.ArgumentTypeError(f"expected at most {MAX_THREADS} threads, found {value}")
     return value
 
 
@@ -48,10 +64,10 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the paper's experiment (or a config's)")
     run.add_argument("--config", help="TOML file; keys it does not set keep their defaults")
-    run.add_argument("--seed", type=_positive_int)
+    run.add_argument("--seed", type=_non_negative_int)
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
-    run.add_argument("--threads", type=_positive_int, help="native threads (0: one per core)")
-    run.add_argument("--max-iterations", type=_positive_int)
+    run.add_argument("--threads", type=_threads, help="native threads (0: one per core)")
+    run.add_argument("--max-iterations", type=_non_negative_int)
     run.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
     run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
@@ -59,8 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-export", action="store_true", help="skip best.bvh and best.glb")
     run.add_argument("--backend", default="threads", help="threads (this process, default) or ray")
     run.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
-    run.add_argument("--workers", type=_positive_int, help="ray: workers, one CPU each (default: every CPU)")
-    run.add_argument("--batch-size", type=_positive_int, help="ray: genomes per call to a worker")
+    run.add_argument("--workers", type=_count, help="ray: workers, one CPU each (default: every CPU)")
+    run.add_argument("--batch-size", type=_count, help="ray: genomes per call to a worker")
     run.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     run.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
     run.add_argument("--auto-bones", action="store_true", help="choose the active bones by a sensitivity screen")
@@ -80,49 +96,49 @@ def _parser() -> argparse.ArgumentParser:
     sk.add_argument("--out", help=".skeleton.toml file to write")
 
     ev = sub.add_parser("evaluate", help="evaluate random force vectors (and the zero vector)")
-    ev.add_argument("--random", type=_positive_int, required=True, metavar="N")
-    ev.add_argument("--seed", type=_positive_int, default=0)
+    ev.add_argument("--random", type=_count, required=True, metavar="N")
+    ev.add_argument("--seed", type=_non_negative_int, default=0)
     ev.add_argument("--out", required=True, help="JSON file to write")
     ev.add_argument("--config")
-    ev.add_argument("--threads", type=_positive_int)
+    ev.add_argument("--threads", type=_threads)
     ev.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     ev.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
 
     rp = sub.add_parser("replay", help="re-simulate one skeleton of a run and save its motion")
     rp.add_argument("run_dir")
-    rp.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
-    rp.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    rp.add_argument("--skeleton", type=_non_negative_int, help="1-based index (default: the best)")
+    rp.add_argument("--iteration", type=_non_negative_int, help="1-based (default: the last)")
     rp.add_argument("--fps", type=float, default=60.0)
     rp.add_argument("--out", required=True, help=".npz file: qpos per frame, fps, rise_start")
 
     ex = sub.add_parser("export", help="write a skeleton's whole motion as best.bvh and best.glb in the run directory")
     ex.add_argument("run_dir")
-    ex.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
-    ex.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    ex.add_argument("--skeleton", type=_non_negative_int, help="1-based index (default: the best)")
+    ex.add_argument("--iteration", type=_non_negative_int, help="1-based (default: the last)")
     ex.add_argument("--fps", type=int, choices=(30, 60), default=30)
     ex.add_argument(
         "--population", action="store_true", help="instead: every skeleton of the iteration, side by side, as one .glb"
     )
     rd = sub.add_parser("render", help="write run.mp4, filmstrip.png, fitness.png and report.html of a run")
     rd.add_argument("run_dir")
-    rd.add_argument("--width", type=_positive_int, default=960, help="video width, px (default 960; height follows)")
+    rd.add_argument("--width", type=_count, default=960, help="video width, px (default 960; height follows)")
     rd.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20), motion in real time")
-    rd.add_argument("--threads", type=_positive_int, help="native threads for the re-simulation")
+    rd.add_argument("--threads", type=_threads, help="native threads for the re-simulation")
 
     vw = sub.add_parser("view", help="replay one skeleton of a run in MuJoCo's interactive viewer")
     vw.add_argument("run_dir")
-    vw.add_argument("--skeleton", type=_positive_int, help="1-based index (default: the best)")
-    vw.add_argument("--iteration", type=_positive_int, help="1-based (default: the last)")
+    vw.add_argument("--skeleton", type=_non_negative_int, help="1-based index (default: the best)")
+    vw.add_argument("--iteration", type=_non_negative_int, help="1-based (default: the last)")
 
     bench = sub.add_parser("bench", help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run")
     bench.add_argument("suite", choices=BENCH_SUITES, metavar="SUITE", help=", ".join(BENCH_SUITES))
-    bench.add_argument("--runs", type=_positive_int, help="reproduce: independent runs (default 100: seeds 0..99)")
+    bench.add_argument("--runs", type=_count, help="reproduce: independent runs (default 100: seeds 0..99)")
     bench.add_argument("--seeds", type=_seed_range, help="reproduce: seeds A:B (A, A+1, ..., B-1)")
-    bench.add_argument("--samples", type=_positive_int, default=1000, help="difficulty: random vectors (default 1000)")
-    bench.add_argument("--seed", type=_positive_int, default=0, help="difficulty, throughput: seed of the vectors")
-    bench.add_argument("--threads", type=_positive_int, help="native threads (default: one per core)")
-    bench.add_argument("--population", type=_positive_int, default=20, help="throughput: genomes per evaluation")
-    bench.add_argument("--repetitions", type=_positive_int, default=5, help="throughput, run: timed repetitions")
+    bench.add_argument("--samples", type=_count, default=1000, help="difficulty: random vectors (default 1000)")
+    bench.add_argument("--seed", type=_non_negative_int, default=0, help="difficulty, throughput: seed of the vectors")
+    bench.add_argument("--threads", type=_threads, help="native threads (default: one per core)")
+    bench.add_argument("--population", type=_count, default=20, help="throughput: genomes per evaluation")
+    bench.add_argument("--repetitions", type=_count, default=5, help="throughput, run: timed repetitions")
     bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
     bench.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     bench.add_argument("--task", help="a shipped task name or a .task.toml file")
@@ -130,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
     bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
     bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
-    bench.add_argument("--workers", type=_positive_int, help="ray: runs at once (default: the cluster's CPUs)")
+    bench.add_argument("--workers", type=_count, help="ray: runs at once (default: the cluster's CPUs)")
     return parser
 
 
@@ -181,8 +197,9 @@ def _run_setup(args: argparse.Namespace) -> tuple[Config, Path, bool]:
     from skelevo import rundir
 
     if args.resume:
-        keys = ("config", "seed", "max_iterations", "optimizer", "out")
+        keys = ("config", "seed", "max_iterations", "optimizer", "out", "skeleton", "task")
         given = [f"--{k.replace('_', '-')}" for k in keys if getattr(args, k) is not None]
+        given += [flag for flag, on in (("--auto-bones", args.auto_bones), ("--force", args.force)) if on]
         if given:
             raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
         out = Path(args.resume)
@@ -285,6 +302,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             _render(out, width=WIDTH, fps=FPS, threads=config.threads)
         except NoOpenGL as exc:
             print(f"skelevo: no video or film strip: {exc}", file=sys.stderr, flush=True)
+        except Exception as exc:  # the run is written: a failed video must not cost it
+            print(f"skelevo: warning: the video failed ({exc}); `skelevo render {out}` retries", file=sys.stderr)
     _report(out)
     return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
 
@@ -443,9 +462,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
     threads = args.threads if args.threads else (os.cpu_count() or 1)
     out = Path(args.out) if args.out else Path("runs") / "bench" / f"{args.suite}-{datetime.now():%Y%m%d-%H%M%S}.json"
     markdown_path = out.with_suffix(".md")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    check_writable_file(out)
-    check_writable_file(markdown_path)
     if args.runs is not None and args.seeds is not None and args.runs != len(args.seeds):
         raise ConfigError(f"--runs {args.runs} and --seeds {args.seeds.start}:{args.seeds.stop} disagree; give one")
     if args.backend == "ray" and args.suite != "reproduce":
@@ -453,6 +469,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.backend != "ray" and (args.address or args.workers):
         raise ConfigError("--address and --workers need --backend ray")
     _evaluator(argparse.Namespace(config=args.config), config).close()  # bad bones or poses fail here, in one line
+    if args.out is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    check_writable_file(out)
+    check_writable_file(markdown_path)
     started = datetime.now().astimezone()
     t0 = time.perf_counter()
     if args.suite == "reproduce":

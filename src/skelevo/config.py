@@ -26,6 +26,7 @@ from pydantic import (
 )
 
 from skelevo.errors import ConfigError
+from skelevo.skeleton import load_skeleton
 from skelevo.tasks import load_task, skeleton_key, task_overrides
 
 
@@ -450,10 +451,16 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     for key, value in names.items():
         if not isinstance(value, str):
             raise ConfigError(f"{source}: {key}: expected a name or a path, found {value!r}")
+        if Path(value).is_file():  # recorded absolute, so that the run's config.toml loads from anywhere
+            names[key] = str(Path(value).resolve())
     try:
         task_document, task_source = load_task(names["task"])
     except ConfigError as exc:  # named where the choice was made: the command line or the file
         raise ConfigError(f"{'--task' if task else f'{source}: task'}: {exc}") from None
+    try:
+        load_skeleton(names["skeleton"])
+    except ConfigError as exc:
+        raise ConfigError(f"{'--skeleton' if skeleton else f'{source}: skeleton'}: {exc}") from None
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
     config = with_overrides(config, common, task_source)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")

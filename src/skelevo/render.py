@@ -24,6 +24,7 @@ import functools
 import io
 import math
 import os
+import secrets
 import sys
 import time
 from dataclasses import dataclass
@@ -281,7 +282,8 @@ def render_run(
     run = replay_run(run_dir, fps, threads=threads)
     population = run.motion_of.shape[1]
     plan = [max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of]
-    out, tmp = run_dir / "run.mp4", run_dir / ".run.mp4.tmp"
+    # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
+    out, tmp = run_dir / "run.mp4", run_dir / f".run.mp4.{secrets.token_hex(4)}.tmp"
     rows = []
     with RowRenderer(run.scene, run.goal, population, width) as renderer:
         size = (renderer.width, renderer.height)

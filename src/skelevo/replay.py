@@ -114,12 +114,12 @@ def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = N
 
 
 def frames_at(motion: Motion, fps: float) -> np.ndarray:
-    """Returns the motion's qpos resampled at fps (nearest physics step), (frames x nq)."""
-    stride = max(1, int(round(1.0 / (fps * motion.timestep))))
-    frames = motion.qpos[::stride]
-    if (len(motion.qpos) - 1) % stride:
-        frames = np.vstack([frames, motion.qpos[-1:]])
-    return frames
+    """Returns the motion's qpos at t = k / fps (k = 0, 1, ... up to its end), each from
+    the nearest physics step (at most half a step off), (frames x nq)."""
+    duration = (len(motion.qpos) - 1) * motion.timestep
+    times = np.arange(int(np.floor(duration * fps + 1e-9)) + 1) / fps
+    steps = np.minimum(np.rint(times / motion.timestep).astype(int), len(motion.qpos) - 1)
+    return motion.qpos[steps]
 
 
 @dataclass(frozen=True)

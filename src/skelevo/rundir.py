@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skelevo.config import Config, load_config
+from skelevo.config import Config, load_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.results import write_atomic, write_npy
 from skelevo.skeleton import skeleton_text
@@ -40,13 +40,18 @@ def _first_difference(a: dict, b: dict, prefix: str = "") -> str:
     return ""
 
 
+# What a run writes besides its defining files (config.toml, skeleton.toml, seated state).
+OUTPUTS = ("checkpoint.json", "result.json", "run.mp4", "filmstrip.png", "fitness.png", "report.html",
+           "best.bvh", "best.glb", "population-*.glb")  # fmt: skip
+
+
 def stored_config(run_dir: Path, threads: int | None = None) -> Config:
     """Returns the config of a run directory (``threads`` replaced when given)."""
     path = Path(run_dir) / "config.toml"
     if not path.is_file():
         raise ConfigError(f"{run_dir}: not a run directory (no config.toml)")
     config = load_config(path)
-    return config if threads is None else config.model_copy(update={"threads": threads})
+    return config if threads is None else with_overrides(config, {"threads": threads}, "--threads")
 
 
 def choose(out: Path, config: Config, force: bool) -> bool:
@@ -68,7 +73,7 @@ def choose(out: Path, config: Config, force: bool) -> bool:
             difference = _first_difference(
                 previous.model_dump(exclude={"threads"}), config.model_dump(exclude={"threads"})
             )
-            if not difference:
+            if not difference and not force:
                 return True
             if not force:
                 raise ConfigError(
@@ -79,8 +84,10 @@ def choose(out: Path, config: Config, force: bool) -> bool:
         raise ConfigError(
             f"--out {out}: directory is not empty and holds no run to resume (use --force to write into it)"
         )
-    for name in ("checkpoint.json", "result.json"):  # what a fresh run must not mistake for its own
-        (out / name).unlink(missing_ok=True)
+    for pattern in OUTPUTS:  # what a fresh run must not mistake for its own
+        for path in out.glob(pattern):
+            if path.is_file():
+                path.unlink()
     return False
 
 

@@ -16,9 +16,9 @@ from pathlib import Path
 from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
 from skelevo.export.gltf import Actor, glb_bytes
-from skelevo.export.pose_track import PoseTrack, pose_track, sample
+from skelevo.export.pose_track import PoseTrack, pose_track
 from skelevo.model import build_model
-from skelevo.replay import load_result, replay, run_config
+from skelevo.replay import frames_at, load_result, replay, run_config
 from skelevo.results import write_atomic
 from skelevo.skeleton import load_skeleton
 
@@ -44,7 +44,7 @@ def motion_track(run_dir: Path, skeleton: int | None = None, iteration: int | No
     motion = replay(run_dir, skeleton, iteration)
     config = run_config(run_dir)
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
-    return pose_track(built, sample(motion, fps), fps), built.skeleton, motion
+    return pose_track(built, frames_at(motion, fps), fps), built.skeleton, motion
 
 
 def export_motion(

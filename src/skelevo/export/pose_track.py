@@ -18,7 +18,6 @@ import mujoco
 import numpy as np
 
 from skelevo.model import BuiltModel
-from skelevo.replay import Motion
 
 TO_Y_UP = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # Y-up vector = TO_Y_UP @ MuJoCo vector
 
@@ -49,15 +48,6 @@ class PoseTrack:
     def times(self) -> np.ndarray:
         """Returns each frame's time in seconds from the start of the motion, (frames,)."""
         return np.arange(self.frames) / self.fps
-
-
-def sample(motion: Motion, fps: float) -> np.ndarray:
-    """Returns the motion's qpos at t = k / fps (k = 0, 1, ... up to its end), each from
-    the nearest physics step (at most half a step off), (frames x nq)."""
-    duration = (len(motion.qpos) - 1) * motion.timestep
-    times = np.arange(int(np.floor(duration * fps + 1e-9)) + 1) / fps
-    steps = np.minimum(np.rint(times / motion.timestep).astype(int), len(motion.qpos) - 1)
-    return motion.qpos[steps]
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
