@@ -1,3 +1,4 @@
+import json
 import tomllib
 
 import mujoco
@@ -189,3 +190,15 @@ def test_the_bone_screen_keeps_at_most_the_asked_number_of_bones_left_and_right_
     names = {load_skeleton().bone(i).name for i in chosen}
     assert all(n.replace("L-", "R-") in names and n.replace("R-", "L-") in names for n in names)  # pairs together
     assert spent == 10 and correlation.shape == (20,) and np.isfinite(correlation).all()
+
+
+def test_an_auto_bones_run_records_what_the_screen_chose_and_spent(tmp_path):
+    config = tmp_path / "small-screen.toml"
+    config.write_text("[forces]\nscreen_vectors = 10\n")
+    out = tmp_path / "run"
+    argv = ["run", "--auto-bones", "--config", str(config), "--max-iterations", "1", "--out", str(out)]
+    main([*argv, "--threads", "2", "--no-render", "--no-export"])
+    result = json.loads((out / "result.json").read_text())
+    assert result["bone_screen"]["evaluations"] == 10
+    assert result["bone_screen"]["active_bones"] == result["active_bones"]
+    assert len(result["bone_screen"]["correlation_with_minus_psi"]) == 20  # one per bone

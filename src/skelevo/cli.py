@@ -9,6 +9,7 @@ without that (result.json is still written), 2 for bad input (one line, no trace
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import sys
@@ -24,6 +25,7 @@ from skelevo.errors import ConfigError
 
 BENCH_SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
 MAX_THREADS = 1024  # as the config's threads
+BONE_SCREEN = "bone_screen.json"  # what --auto-bones' screen chose and spent, in the run directory
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -173,8 +175,13 @@ def _config(args: argparse.Namespace) -> Config:
     if config.forces.active_bones == "auto":
         from skelevo.bone_screen import with_screened_bones
 
-        config, _, spent = with_screened_bones(config, np.random.default_rng([config.seed, 1]))
+        config, correlation, spent = with_screened_bones(config, np.random.default_rng([config.seed, 1]))
         print(f"skelevo: bone screen: {spent} evaluations chose active bones {config.forces.active_bones}", flush=True)
+        args.bone_screen = {  # recorded by `run` (bone_screen.json, result.json): part of the run's cost
+            "evaluations": spent,
+            "active_bones": list(config.forces.active_bones),
+            "correlation_with_minus_psi": correlation.tolist(),  # per bone 1..n, Spearman
+        }
     return config
 
 
@@ -235,6 +242,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
         rundir.start(out, config, scene.seated_state, resuming)
+        if getattr(args, "bone_screen", None):
+            write_json(out / BONE_SCREEN, args.bone_screen)
+        screen = json.loads((out / BONE_SCREEN).read_text()) if (out / BONE_SCREEN).is_file() else None
         earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
 
         def timings() -> dict:
@@ -272,6 +282,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result,
         {
             "optimizer": optimizer.name,
+            **({"bone_screen": screen} if screen else {}),
             "timings": timings(),
             "machine": {**machine_info(), **backend},
             "replay": {
@@ -532,7 +543,42 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+class _StdoutThatOutlivesItsReader:
+    """Standard output that, once its reader has gone (`skelevo run | head`), discards
+    what follows instead of raising: the run goes on and writes its directory."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._discard()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._discard()
+
+    def _discard(self) -> None:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, self._stream.fileno())  # also for the interpreter's last flush
+        os.close(devnull)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
+    if not isinstance(sys.stdout, _StdoutThatOutlivesItsReader) and hasattr(sys.stdout, "fileno"):
+        try:
+            sys.stdout.fileno()
+            sys.stdout = _StdoutThatOutlivesItsReader(sys.stdout)
+        except (OSError, ValueError):  # no real file behind it (captured by a test): leave it
+            pass
     try:
         args = _parser().parse_args(argv)
         args.argv = list(sys.argv[1:] if argv is None else argv)
