@@ -36,8 +36,8 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.evaluator import Evaluator, evaluate
-from skelevo.evolution import PER_SKELETON, evolve
-from skelevo.optimizers import make_optimizer
+from skelevo.evolution import evolve
+from skelevo.optimizers import PER_SKELETON, make_optimizer
 from skelevo.results import skeleton_record, wilson_interval
 
 # What the paper reports (§V-VI) for its experiment, UE4/PhysX, 10 skeletons.

@@ -16,11 +16,12 @@ import sys
 import time
 from datetime import datetime
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
 from skelevo import __version__
-from skelevo.config import Config, default_config_text, load_config, with_overrides
+from skelevo.config import Config, OptimizerName, default_config_text, load_config, with_overrides
 from skelevo.errors import ConfigError
 
 BENCH_SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
@@ -70,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
     run.add_argument("--threads", type=_threads, help="native threads (0: one per core)")
     run.add_argument("--max-iterations", type=_non_negative_int)
-    run.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
+    run.add_argument("--optimizer", choices=get_args(OptimizerName), help="default: the config's (paper)")
     run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
     run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
@@ -144,7 +145,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--config", help="TOML file of the experiment (default: the paper's)")
     bench.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     bench.add_argument("--task", help="a shipped task name or a .task.toml file")
-    bench.add_argument("--optimizer", choices=("paper", "cma", "random"), help="default: the config's (paper)")
+    bench.add_argument("--optimizer", choices=get_args(OptimizerName), help="default: the config's (paper)")
     bench.add_argument("--out", help="JSON file (default runs/bench/SUITE-<date>-<time>.json); a .md table beside it")
     bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
     bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
@@ -242,9 +243,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
         rundir.start(out, config, scene.seated_state, resuming)
-        if getattr(args, "bone_screen", None):
-            write_json(out / BONE_SCREEN, args.bone_screen)
-        screen = json.loads((out / BONE_SCREEN).read_text()) if (out / BONE_SCREEN).is_file() else None
+        screen = getattr(args, "bone_screen", None)
+        if screen:
+            write_json(out / BONE_SCREEN, screen)
+        elif (out / BONE_SCREEN).is_file():  # a resumed run whose bones were screened when it started
+            screen = json.loads((out / BONE_SCREEN).read_text())
         earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
 
         def timings() -> dict:

@@ -29,6 +29,8 @@ from skelevo.errors import ConfigError
 from skelevo.skeleton import load_skeleton
 from skelevo.tasks import load_task, skeleton_key, task_overrides
 
+OptimizerName = Literal["paper", "cma", "random"]  # skelevo.optimizers.OPTIMIZERS
+
 
 def _int_as_float(value: Any) -> Any:
     # Strict types, except that a TOML integer is a fine float ("10" is not, nor true).
@@ -297,7 +299,7 @@ class EvolutionConfig(_Section):
     per iteration (Table II): min(population - 1, max(1, ceil((iteration - 1) * this)))."""
     protect_standing: bool = True
     """Skeletons that stand (fitness 0) are never replaced; they pass as elite."""
-    optimizer: Literal["paper", "cma", "random"] = "paper"
+    optimizer: OptimizerName = "paper"
     """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
     per iteration. 'random': uniform random search, 'population' genomes per iteration.
     For cma and random the population shown is the best 'population' genomes found so

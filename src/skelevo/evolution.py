@@ -20,8 +20,6 @@ from skelevo.errors import ConfigError
 from skelevo.fitness import Fitness
 from skelevo.optimizers import PER_SKELETON, Iteration, Optimizer, Records
 
-__all__ = ["PER_SKELETON", "EvolutionResult", "Iteration", "Step", "evolve", "replay"]
-
 
 @dataclass(frozen=True)
 class Step:

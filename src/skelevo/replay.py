@@ -9,15 +9,17 @@ the same state gives the same motion, bit for bit (same MuJoCo version and machi
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from skelevo.config import Config, load_config
+from skelevo.config import Config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.fitness import Goal
+from skelevo.rundir import stored_config
 from skelevo.simulation import Scene
 
 
@@ -51,7 +53,7 @@ def load_result(run_dir: Path) -> dict:
 def run_config(run_dir: Path) -> Config:
     """Returns the config a run used, with the skeleton file stored beside it (the
     skeleton as it was when the run was made)."""
-    config = load_config(Path(run_dir) / "config.toml")
+    config = stored_config(run_dir)
     if (Path(run_dir) / "skeleton.toml").is_file():
         config = config.model_copy(update={"skeleton": str(Path(run_dir) / "skeleton.toml")})
     return config
@@ -84,33 +86,52 @@ def _run_forces(run_dir: Path, record: dict, size: int) -> np.ndarray:
     return forces
 
 
-def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
-    """Returns the motion of one skeleton (1-based; default the best) at an iteration
-    (1-based; default the last) of a finished run."""
+@dataclass(frozen=True)
+class Replayed:
+    """Motions replayed from a run directory, with the scene and goal they ran in."""
+
+    motions: list[Motion]
+    scene: Scene
+    goal: Goal
+
+
+def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None) -> Replayed:
+    """Returns the motions of some skeletons (1-based; None: the best) at an iteration
+    (1-based; default the last) of a finished run, simulated in one batch."""
     run_dir = Path(run_dir)
     history = load_result(run_dir)["history"]
     iteration = len(history) if iteration is None else iteration
     if not 1 <= iteration <= len(history):
         raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
     row = history[iteration - 1]
-    index = row["best"] if skeleton is None else skeleton
-    if not 1 <= index <= len(row["skeletons"]):
-        raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
+    indices = [row["best"] if skeleton is None else skeleton for skeleton in skeletons]
+    for index in indices:
+        if not 1 <= index <= len(row["skeletons"]):
+            raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
     _, evaluator = open_run(run_dir)
     with evaluator:
         scene = evaluator.scene
-        forces = _run_forces(run_dir, row["skeletons"][index - 1], scene.plan.size)[None, :]
+        forces = np.array([_run_forces(run_dir, row["skeletons"][i - 1], scene.plan.size) for i in indices])
         fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
     nq = scene.model.nq
-    rise = outcome.trajectory[0][:, 1 : 1 + nq]
-    return Motion(
-        qpos=np.vstack([scene.script, rise]),
-        rise_start=len(scene.script),
-        timestep=scene.timestep,
-        forces=forces[0],
-        fitness=float(fitness.psi[0]),
-        standing=bool(fitness.standing[0]),
-    )
+    motions = [
+        Motion(
+            qpos=np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]]),
+            rise_start=len(scene.script),
+            timestep=scene.timestep,
+            forces=forces[j],
+            fitness=float(fitness.psi[j]),
+            standing=bool(fitness.standing[j]),
+        )
+        for j in range(len(indices))
+    ]
+    return Replayed(motions, scene, evaluator.goal)
+
+
+def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
+    """Returns the motion of one skeleton (1-based; default the best) at an iteration
+    (1-based; default the last) of a finished run."""
+    return replay_skeletons(run_dir, [skeleton], iteration).motions[0]
 
 
 def frames_at(motion: Motion, fps: float) -> np.ndarray:

@@ -23,8 +23,9 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.errors import ConfigError
-from skelevo.evolution import EvolutionResult, Iteration
+from skelevo.evolution import EvolutionResult
 from skelevo.impulses import ImpulsePlan
+from skelevo.optimizers import Iteration
 
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 

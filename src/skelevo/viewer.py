@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from skelevo.errors import ConfigError
-from skelevo.replay import frames_at, open_run, replay
+from skelevo.replay import frames_at, replay_skeletons
 
 FPS = 60.0  # frames per second of the playback, in real time
 
@@ -52,11 +52,9 @@ def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = Non
 
     from skelevo.render import BOX_RGBA, add_box
 
-    motion = replay(run_dir, skeleton, iteration)
-    frames = frames_at(motion, FPS)
-    _, evaluator = open_run(run_dir)
-    with evaluator:
-        model, goal = evaluator.scene.model, evaluator.goal
+    replayed = replay_skeletons(run_dir, [skeleton], iteration)
+    frames = frames_at(replayed.motions[0], FPS)
+    model, goal = replayed.scene.model, replayed.goal
     data = mujoco.MjData(model)
     with mujoco.viewer.launch_passive(model, data) as handle:
         handle.cam.lookat[:] = [goal.origin[0], goal.origin[1], 0.8]  # the body, from the front left

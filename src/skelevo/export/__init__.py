@@ -17,10 +17,8 @@ from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
 from skelevo.export.gltf import Actor, glb_bytes
 from skelevo.export.pose_track import PoseTrack, pose_track
-from skelevo.model import build_model
-from skelevo.replay import frames_at, load_result, replay, run_config
+from skelevo.replay import frames_at, load_result, replay_skeletons
 from skelevo.results import write_atomic
-from skelevo.skeleton import load_skeleton
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
 
@@ -36,15 +34,15 @@ class Export:
     seconds: float
 
 
-def motion_track(run_dir: Path, skeleton: int | None = None, iteration: int | None = None, fps: int = 30):
-    """Returns (pose track, skeleton, motion) of one skeleton (1-based; default the
-    best) at an iteration (1-based; default the last) of a finished run."""
+def motion_tracks(run_dir: Path, skeletons: list[int | None], iteration: int | None = None, fps: int = 30):
+    """Returns ([(pose track, motion) per skeleton], the skeleton's bones) of some
+    skeletons (1-based; None: the best) at an iteration (1-based; default the last) of a
+    finished run, replayed in one batch."""
     if fps not in FRAME_RATES:
         raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
-    motion = replay(run_dir, skeleton, iteration)
-    config = run_config(run_dir)
-    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
-    return pose_track(built, frames_at(motion, fps), fps), built.skeleton, motion
+    replayed = replay_skeletons(run_dir, skeletons, iteration)
+    built = replayed.scene.built
+    return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
 
 
 def export_motion(
@@ -53,7 +51,7 @@ def export_motion(
     """Writes <name>.bvh and <name>.glb of one skeleton's motion into run_dir."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    track, bones, motion = motion_track(run_dir, skeleton, iteration, fps)
+    [(track, motion)], bones = motion_tracks(run_dir, [skeleton], iteration, fps)
     files = {
         run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
         run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),
@@ -78,12 +76,13 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     history = load_result(run_dir)["history"]
     iteration = len(history) if iteration is None else iteration
     n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
-    actors, frames, standing = [], 0, True
-    for index in range(1, n + 1):
-        track, bones, motion = motion_track(run_dir, index, iteration, fps)
-        x = (index - 1 - (n - 1) / 2) * spacing  # the character's left, the viewer's right, is +X
-        actors.append(Actor(track, bones, prefix=f"{index}:", shift=(x, 0.0, 0.0)))
-        frames, standing = max(frames, track.frames), standing and motion.standing
+    tracks, bones = motion_tracks(run_dir, list(range(1, n + 1)), iteration, fps)
+    actors = [
+        Actor(track, bones, prefix=f"{i + 1}:", shift=((i - (n - 1) / 2) * spacing, 0.0, 0.0))  # left is +X
+        for i, (track, _) in enumerate(tracks)
+    ]
+    frames = max(track.frames for track, _ in tracks)
+    standing = all(motion.standing for _, motion in tracks)
     path = run_dir / f"population-{iteration}.glb"
     data = glb_bytes(actors, animation=f"iteration {iteration}")
     write_atomic(path, data)
@@ -92,4 +91,4 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     )
 
 
-__all__ = ["Export", "PoseTrack", "export_motion", "export_population", "motion_track"]
+__all__ = ["Export", "PoseTrack", "export_motion", "export_population", "motion_tracks"]
