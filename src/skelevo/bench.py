@@ -12,8 +12,8 @@ Suites (``skelevo bench SUITE``):
   ``mujoco.rollout`` of the same model, initial state, force inputs and step count with
   the same threads, in the same process, alternating, several repetitions.
 - ``scaling``: ``throughput`` at 1, 2, ... threads (up to the machine's cores).
-- ``run``: the ``skelevo run`` command itself, in fresh processes: wall time and peak
-  memory.
+- ``run``: the ``skelevo run`` command itself (by default with its video, film strip
+  and exports), in fresh processes: wall time, CPU time, load average and peak memory.
 
 Every suite returns a JSON-able record (machine, versions, commit, command, parameters,
 results) and a Markdown table; nothing here asserts a timing.
@@ -314,38 +314,52 @@ def throughput_markdown(rows: list[dict]) -> str:
 
 
 def run_command(repetitions: int, extra_args: list[str]) -> dict:
-    """Returns wall time and peak resident memory of ``skelevo run --no-render
-    --no-export`` in fresh processes (the interpreter's start and imports included),
-    ``repetitions`` times: the experiment alone, as the benchmark target asks."""
-    walls, peaks, exits = [], [], []
+    """Returns wall time, CPU time and peak resident memory of ``skelevo run`` with
+    ``extra_args`` (by default the whole run: experiment, exports, video, film strip and
+    report) in fresh processes (the interpreter's start and imports included),
+    ``repetitions`` times, with the load average (1 min) before and after each, since a
+    shared machine's wall times mean little without it."""
+    walls, cpus, loads, peaks, exits = [], [], [], [], []
     with tempfile.TemporaryDirectory(prefix="skelevo-bench-") as tmp:
         for i in range(repetitions):
             out = Path(tmp) / f"run{i}"
-            cmd = [sys.executable, "-m", "skelevo", "run", "--out", str(out), "--no-render", "--no-export", *extra_args]
-            before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            cmd = [sys.executable, "-m", "skelevo", "run", "--out", str(out), *extra_args]
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            load_before = os.getloadavg()[0]
             t = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)
             walls.append(time.perf_counter() - t)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            loads.append([load_before, os.getloadavg()[0]])
+            # User and system time of the run and of its children (ffmpeg), all cores.
+            cpus.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
             exits.append(proc.returncode)
             # ru_maxrss of children is the largest child so far (KiB on Linux): a child
             # that peaks lower than an earlier one is not seen, which only matters for the
             # maximum, the figure reported.
-            peaks.append(max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024)
+            peaks.append(max(before.ru_maxrss, after.ru_maxrss) / 1024)
     return {
         "repetitions": repetitions,
         "args": extra_args,
         "wall_s": walls,
         "wall_s_median": float(np.median(walls)),
+        "cpu_s": cpus,
+        "cpu_s_median": float(np.median(cpus)),
+        "load_1min_before_after": loads,
         "peak_rss_mib": float(max(peaks)),
         "exit_status": exits,
     }
 
 
 def run_markdown(res: dict) -> str:
+    loads = [load for pair in res["load_1min_before_after"] for load in pair]
     rows = [
-        ("command", "`" + " ".join(["skelevo", "run", "--no-render", "--no-export", *res["args"]]) + "`"),
+        ("command", "`" + " ".join(["skelevo", "run", *res["args"]]) + "`"),
         (f"wall time, median of {res['repetitions']}", f"{res['wall_s_median']:.2f} s"),
+        ("wall times (min, max)", f"{min(res['wall_s']):.2f}, {max(res['wall_s']):.2f} s"),
         ("wall times", ", ".join(f"{w:.2f}" for w in res["wall_s"]) + " s"),
+        ("CPU time (user + system, all cores), median", f"{res['cpu_s_median']:.2f} s"),
+        ("load average (1 min) before and after the runs", f"{min(loads):.2f}-{max(loads):.2f}"),
         ("peak resident memory", f"{res['peak_rss_mib']:.0f} MiB"),
         ("exit status", ", ".join(map(str, res["exit_status"]))),
     ]

@@ -150,6 +150,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--backend", choices=("threads", "ray"), default="threads", help="reproduce: where runs go")
     bench.add_argument("--address", help="ray: auto or HOST:PORT of a running cluster (default: a private local one)")
     bench.add_argument("--workers", type=_count, help="ray: runs at once (default: the cluster's CPUs)")
+    bench.add_argument("--no-render", action="store_true", help="run: time the run without its video and film strip")
+    bench.add_argument("--no-export", action="store_true", help="run: time the run without best.bvh and best.glb")
     return parser
 
 
@@ -526,6 +528,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         options = {"--config": args.config, "--skeleton": args.skeleton, "--task": args.task,
                    "--optimizer": args.optimizer, "--threads": args.threads}  # fmt: skip
         extra = [text for key, value in options.items() if value for text in (key, str(value))]
+        extra += [flag for flag, off in (("--no-render", args.no_render), ("--no-export", args.no_export)) if off]
         results = bench.run_command(args.repetitions, extra)
         table = bench.run_markdown(results)
     record = {
