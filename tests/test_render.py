@@ -12,7 +12,7 @@ from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
-from skelevo.render import NoOpenGL, probe_gl
+from skelevo.render import FramePool, Labels, NoOpenGL, RowRenderer, annotate, colours, frame_size, probe_gl
 from skelevo.replay import replay_run
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
@@ -186,3 +186,47 @@ def test_view_without_a_display_says_so_in_one_line(tmp_path, monkeypatch, capsy
     assert main(["view", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "display" in err[0]
+
+
+@pytest.fixture(scope="module")
+def motions(run_dir):
+    return replay_run(run_dir, FPS, threads=2)
+
+
+def _pictures(motions, workers):
+    with FramePool(workers) as pool:
+        return [picture for _, picture in pool.frames(motions, WIDTH, round(HOLD * FPS))]
+
+
+def test_two_rendering_processes_give_every_frame_byte_for_byte_as_one_process_does(motions, clip_ends):
+    alone, shared = _pictures(motions, 1), _pictures(motions, 2)
+    assert len(alone) == len(shared) == clip_ends[-1] + 1
+    assert alone == shared
+    # A real check: the frames differ from each other (the skeletons move), and each is a whole picture.
+    width, height = frame_size(WIDTH, motions.motion_of.shape[1])
+    assert len(set(alone)) > len(alone) // 2 and {len(p) for p in alone} == {width * height * 3}
+
+
+def test_the_finite_floor_draws_every_pixel_as_mujocos_infinite_floor(motions):
+    row = motions.motion_of[0]
+    rgba = colours(motions.history[0])
+    qposes = [np.array([motions.motions[m][min(f, len(motions.motions[m]) - 1)] for m in row]) for f in (0, 30)]
+    pictures = {}
+    for finite in (True, False):
+        with RowRenderer(motions.scene.model, motions.goal, len(row), WIDTH, finite=finite) as renderer:
+            pictures[finite] = [renderer.render(q, rgba).copy() for q in qposes]
+    for fast, reference in zip(pictures[True], pictures[False], strict=True):
+        np.testing.assert_array_equal(fast, reference)
+    assert not np.array_equal(*pictures[True])  # the poses differ, and so do the pictures
+
+
+def test_labels_drawn_once_per_iteration_give_the_pixels_pillows_text_gives(motions):
+    row = motions.motion_of[-1]
+    with RowRenderer(motions.scene.model, motions.goal, len(row), WIDTH) as renderer:
+        picture = renderer.render(np.array([motions.motions[m][0] for m in row]), colours(motions.history[-1]))
+    height, width = picture.shape[:2]
+    iterations = len(motions.history)
+    for record in motions.history:
+        reference = annotate(picture, record, iterations)
+        assert Labels(record, iterations, width, height).draw(picture) == reference.tobytes()
+        assert not np.array_equal(reference, picture)  # there is text

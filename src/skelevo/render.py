@@ -24,8 +24,11 @@ import functools
 import io
 import math
 import os
+import pickle
 import secrets
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +39,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, replay_run
+from skelevo.replay import RunMotions, replay_run, run_config
 from skelevo.results import write_atomic
-from skelevo.simulation import Scene
 
 GL_HELP = (
     "rendering needs OpenGL: install the Debian packages libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 "
@@ -97,6 +99,22 @@ def colours(row: dict) -> list[tuple[float, float, float, float]]:
     return out
 
 
+def finite_floor(model: mujoco.MjModel, cells: int = 16) -> np.ndarray:
+    """Returns the size (3,) of a square floor that MuJoCo draws with the very quads of its
+    infinite floor, but only the 2 * cells x 2 * cells around the origin (about 32 m
+    square, more than the camera sees before the backdrop) instead of 200 x 200.
+
+    MuJoCo draws an infinite plane as a 200 x 200 grid of quads spanning 2.1 zfar (its
+    lighting is per vertex), about 0.99 m each here: 160,000 vertices a frame, a third of
+    the frame's time with software OpenGL. A finite plane of half-size cells * d whose
+    grid is d / 2 gets its grid lines at the same multiples of d, so every pixel stays
+    the same (tests/test_render.py compares them)."""
+    zfar = model.vis.map.zfar * model.stat.extent  # m, as MuJoCo's makePlane computes it
+    step = 2.1 * zfar / (mujoco.mjMAXPLANEGRID - 2)
+    d = (2.1 * zfar + 2 * step) / mujoco.mjMAXPLANEGRID  # m, the infinite floor's quad
+    return np.array([cells * d, cells * d, d / 2])
+
+
 def probe_gl() -> None:
     """Raises NoOpenGL, saying how to get it, unless MuJoCo can render offscreen here."""
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
@@ -115,10 +133,13 @@ def _first_line(exc: Exception) -> str:
 class RowRenderer:
     """Draws a population of skeletons in a row, with their boxes, into one picture."""
 
-    def __init__(self, scene: Scene, goal: Goal, population: int, width: int):
+    def __init__(self, model: mujoco.MjModel, goal: Goal, population: int, width: int, finite: bool = True):
+        """model: the one-skeleton model (copied: only visual settings change). finite:
+        draw the floor as finite_floor (False: as MuJoCo draws the infinite one; the same
+        pixels, slower)."""
         self.population = population
         self.width, self.height = frame_size(width, population)
-        model = copy.deepcopy(scene.model)  # visual settings only; the physics model stays as it is
+        model = copy.deepcopy(model)  # visual settings only; the physics model stays as it is
         model.vis.global_.fovy = FOVY
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
@@ -131,7 +152,10 @@ class RowRenderer:
         model.vis.headlight.diffuse[:] = 0.55
         model.vis.headlight.specular[:] = 0.1
         model.vis.rgba.fog[:] = SKY_RGBA
-        model.geom_rgba[model.geom("floor").id] = FLOOR_RGBA
+        floor = model.geom("floor").id
+        model.geom_rgba[floor] = FLOOR_RGBA
+        if finite:
+            model.geom_size[floor] = finite_floor(model)
         # At the row's depth, width / population px per SPACING metres (see frame_size).
         distance = (VIEW_TOP - VIEW_BOTTOM) / 2 / math.tan(math.radians(FOVY) / 2)  # m
         # Fog, in multiples of the model's extent from the camera, from just behind the row.
@@ -231,32 +255,224 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
-    """Returns the picture with the iteration, how many stand, a legend of the colours and
-    each skeleton's number under it."""
+def label_texts(row: dict, iterations: int, width: int, height: int) -> list[tuple]:
+    """Returns the texts of a picture of one iteration (the iteration, how many stand, a
+    legend of the colours, each skeleton's number under it) as (position (x, y) px, text,
+    font, RGB) in drawing order."""
     from PIL import Image, ImageDraw
 
-    image = Image.fromarray(picture)
-    draw = ImageDraw.Draw(image)
-    height, width = picture.shape[:2]
+    measure = ImageDraw.Draw(Image.new("L", (1, 1)))  # text widths only
     n = len(row["skeletons"])
     size = max(9, round(height * 0.065))  # the text fits above the head boxes
     font = _font(size)
     margin = size // 2
     standing = sum(bool(s) for s in row["standing"])
-    draw.text((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", fill=(20, 20, 20), font=font)
-    draw.text((width // 3, margin // 2), f"standing {standing}/{n}", fill=(20, 20, 20), font=font)
+    ink = (20, 20, 20)
+    texts = [
+        ((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", font, ink),
+        ((width // 3, margin // 2), f"standing {standing}/{n}", font, ink),
+    ]
     x = width - margin
     for text, rgba in reversed([("best", RED), ("cloned + mutated", GREEN), ("elite", BLUE)]):
-        x -= draw.textlength(text, font=font)
-        draw.text((x, margin // 2), text, fill=tuple(round(255 * c) for c in rgba[:3]), font=font)
+        x -= measure.textlength(text, font=font)
+        texts.append(((x, margin // 2), text, font, tuple(round(255 * c) for c in rgba[:3])))
         x -= size
     small = _font(max(8, round(size * 0.8)))
     for k in range(n):
         label = str(k + 1)
-        centre = (k + 0.5) * width / n - draw.textlength(label, font=small) / 2
-        draw.text((centre, height - 1.3 * small.size), label, fill=(255, 255, 255), font=small)
+        centre = (k + 0.5) * width / n - measure.textlength(label, font=small) / 2
+        texts.append(((centre, height - 1.3 * small.size), label, small, (255, 255, 255)))
+    return texts
+
+
+def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
+    """Returns the picture (height x width x 3 uint8) with the texts of its iteration,
+    drawn by Pillow's ImageDraw.text: the reference that Labels is tested against."""
+    from PIL import Image, ImageDraw
+
+    image = Image.fromarray(picture)
+    draw = ImageDraw.Draw(image)
+    for xy, text, font, rgb in label_texts(row, iterations, picture.shape[1], picture.shape[0]):
+        draw.text(xy, text, fill=rgb, font=font)
     return np.asarray(image)
+
+
+class Labels:
+    """The texts of one iteration's pictures, rasterised once.
+
+    ImageDraw.text rasterises each text into a coverage mask and fills the ink through it;
+    rasterising costs more than rendering the frame's text should, and it is the same in
+    every frame of an iteration. Here each mask is made once (drawn in white on black) and
+    filled through per frame: the same fill with the same mask, so the same pixels."""
+
+    def __init__(self, row: dict, iterations: int, width: int, height: int):
+        from PIL import Image, ImageDraw
+
+        self._fills = []
+        for xy, text, font, rgb in label_texts(row, iterations, width, height):
+            coverage = Image.new("L", (width, height))
+            ImageDraw.Draw(coverage).text(xy, text, fill=255, font=font)
+            box = coverage.getbbox()
+            if box is not None:
+                self._fills.append((rgb, box[:2], coverage.crop(box)))
+
+    def draw(self, picture: np.ndarray) -> bytes:
+        """Returns the picture (height x width x 3 uint8) with the texts, as its raw RGB bytes."""
+        from PIL import Image
+
+        image = Image.fromarray(picture)
+        for rgb, corner, mask in self._fills:
+            image.paste(rgb, corner, mask)
+        return image.tobytes()
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What a process needs to render pictures of a run: picklable, for the workers."""
+
+    model: mujoco.MjModel
+    goal: Goal
+    width: int
+    history: list[dict]
+    motions: list[np.ndarray]
+    motion_of: np.ndarray
+
+
+class _Painter:
+    """Renders and labels the pictures of a job, one RowRenderer for them all."""
+
+    def __init__(self, job: _Job):
+        self.job = job
+        self.renderer = RowRenderer(job.model, job.goal, job.motion_of.shape[1], job.width)
+        self._labels: dict[int, Labels] = {}
+
+    def picture(self, i: int, f: int) -> bytes:
+        """Returns frame f (0-based) of iteration i's rise as raw RGB bytes (height x width x 3)."""
+        job, renderer = self.job, self.renderer
+        motions = [job.motions[m] for m in job.motion_of[i]]
+        if i not in self._labels:
+            self._labels[i] = Labels(job.history[i], len(job.history), renderer.width, renderer.height)
+        qpos = np.array([m[min(f, len(m) - 1)] for m in motions])
+        return self._labels[i].draw(renderer.render(qpos, colours(job.history[i])))
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _render_worker() -> None:
+    """A rendering process (``FramePool``): reads a pickled (job, [(i, f), ...]) from stdin
+    and writes each picture's raw bytes, in order, to stdout; fails with a line on stderr."""
+    frames_out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything a library prints goes to stderr, never among the frames
+    job, frames = pickle.load(sys.stdin.buffer)
+    painter = _Painter(job)
+    try:
+        for i, f in frames:
+            frames_out.write(painter.picture(i, f))
+        frames_out.flush()
+    except BrokenPipeError:
+        pass  # the parent stopped early (an error of its own, Ctrl-C): nothing to tell
+    finally:
+        painter.close()
+
+
+class FramePool:
+    """Processes that render a run's pictures (workers), started at once so that they load
+    while the parent re-simulates; with one worker, this process renders.
+
+    Each worker is a fresh interpreter (``python -c``, so that it works whatever the
+    parent's main module is) with its own OpenGL context, and renders every workers-th
+    distinct frame; the pictures come back in video order, the same bytes whichever
+    process made them (tests/test_render.py compares them)."""
+
+    def __init__(self, workers: int = 1):
+        self.workers = max(1, workers)
+        self._processes: list[subprocess.Popen] = []
+        self._stderr: list = []  # a file per worker: what it says when it fails
+        if self.workers == 1:
+            return
+        package = str(Path(__file__).resolve().parents[1])  # this skelevo, not another installed one
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [package, os.environ.get("PYTHONPATH")]))}
+        # One process per core already: Mesa's rasteriser threads would only contend with them.
+        env.setdefault("LP_NUM_THREADS", "0")
+        command = [sys.executable, "-c", "from skelevo.render import _render_worker; _render_worker()"]
+        try:
+            for _ in range(self.workers):
+                self._stderr.append(tempfile.TemporaryFile())
+                pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE, "stderr": self._stderr[-1]}
+                self._processes.append(subprocess.Popen(command, env=env, **pipes))
+        except BaseException:
+            self.close()
+            raise
+
+    def frames(self, run: RunMotions, width: int, hold: int):
+        """Yields (iteration (0-based), raw RGB bytes (height x width x 3)) for each frame
+        of the video in order: each iteration's rise until its slowest skeleton rests,
+        then its final poses for hold more frames."""
+        job = _Job(run.scene.model, run.goal, width, run.history, run.motions, run.motion_of)
+        longest = [max(len(run.motions[m]) for m in row) for row in run.motion_of]
+        distinct = [(i, f) for i, n in enumerate(longest) for f in range(n)]
+        if self.workers == 1:
+            painter = _Painter(job)
+            try:
+                yield from self._in_order(longest, hold, lambda j: painter.picture(*distinct[j]))
+            finally:
+                painter.close()
+            return
+        width, height = frame_size(width, run.motion_of.shape[1])
+        nbytes = width * height * 3
+        for k, process in enumerate(self._processes):
+            try:
+                pickle.dump((job, distinct[k :: self.workers]), process.stdin)
+                process.stdin.close()
+            except BrokenPipeError:
+                pass  # it failed at start; reading from it says why
+
+        def receive(j: int) -> bytes:
+            k = j % self.workers
+            data = self._processes[k].stdout.read(nbytes)
+            if len(data) != nbytes:
+                raise RuntimeError(f"a rendering process failed: {self._last_words(k)}")
+            return data
+
+        yield from self._in_order(longest, hold, receive)
+
+    def _last_words(self, k: int) -> str:
+        status = self._processes[k].wait()
+        self._stderr[k].seek(0)
+        lines = self._stderr[k].read().decode(errors="replace").strip().splitlines()
+        return lines[-1][:200] if lines else f"exit status {status}"
+
+    @staticmethod
+    def _in_order(longest: list[int], hold: int, picture):
+        j = 0
+        for i, n in enumerate(longest):
+            for _ in range(n):
+                last = picture(j)
+                j += 1
+                yield i, last
+            for _ in range(hold):
+                yield i, last
+
+    def close(self) -> None:
+        for process in self._processes:
+            for pipe in (process.stdin, process.stdout):
+                if pipe is not None and not pipe.closed:
+                    pipe.close()
+            try:
+                process.wait(5.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        for file in self._stderr:
+            file.close()
+        self._processes, self._stderr = [], []
+
+    def __enter__(self) -> FramePool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def render_run(
@@ -266,27 +482,34 @@ def render_run(
     hold: float = 1.0,
     threads: int | None = None,
     progress: TextIO | None = None,
+    workers: int | None = None,
 ) -> Rendered:
     """Writes run.mp4 and filmstrip.png into a finished run directory.
 
     width: px of the video (its height follows from the population). fps: frames per
     second of the video, which plays the motion in real time. hold: seconds each
     iteration's final poses stay on screen. threads: for the re-simulation (default: the
-    run's config). Raises NoOpenGL before any simulation or file when there is no OpenGL.
+    run's config; 0: one per core). workers: processes that render the frames (default:
+    as many as threads); the frames are the same for any number. Raises NoOpenGL before
+    any simulation or file when there is no OpenGL.
     """
     import imageio_ffmpeg
 
     probe_gl()
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    run = replay_run(run_dir, fps, threads=threads)
-    population = run.motion_of.shape[1]
-    plan = [max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of]
+    if threads is None:
+        threads = run_config(run_dir).threads
+    if workers is None:
+        workers = threads or os.cpu_count() or 1
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
     out, tmp = run_dir / "run.mp4", run_dir / f".run.mp4.{secrets.token_hex(4)}.tmp"
-    rows = []
-    with RowRenderer(run.scene, run.goal, population, width) as renderer:
-        size = (renderer.width, renderer.height)
+    with FramePool(workers) as pool:
+        run = replay_run(run_dir, fps, threads=threads)
+        population = run.motion_of.shape[1]
+        held = round(hold * fps)
+        plan = [max(len(run.motions[m]) for m in row) + held for row in run.motion_of]
+        size = frame_size(width, population)
         bar = Progress(sum(plan), f"skelevo: rendering {out}", progress)
         writer = imageio_ffmpeg.write_frames(
             str(tmp),
@@ -296,36 +519,25 @@ def render_run(
             quality=5,
             macro_block_size=2,
             ffmpeg_log_level="error",
-            output_params=["-preset", "faster", "-movflags", "+faststart", "-f", "mp4"],
+            # veryfast: a third less encoding CPU than faster, and a smaller file here (docs/benchmarks.md)
+            output_params=["-preset", "veryfast", "-movflags", "+faststart", "-f", "mp4"],
         )
+        last: dict[int, bytes] = {}
         try:
             writer.send(None)
-            for i, row in enumerate(run.history):
-                last = None
-                for picture in _iteration_pictures(renderer, run, i, plan[i]):
-                    last = annotate(picture, row, len(run.history)) if picture is not None else last
-                    writer.send(last.tobytes())
-                    bar.advance()
-                rows.append(last)
+            for i, picture in pool.frames(run, width, held):
+                writer.send(picture)
+                last[i] = picture
+                bar.advance()
             writer.close()
             os.replace(tmp, out)
         except BaseException:
             writer.close()
             tmp.unlink(missing_ok=True)
             raise
+    rows = [np.frombuffer(last[i], np.uint8).reshape(size[1], size[0], 3) for i in range(len(plan))]
     write_atomic(run_dir / "filmstrip.png", _png(np.vstack(rows)))
     return Rendered(plan, size[0], size[1], fps, time.perf_counter() - started)
-
-
-def _iteration_pictures(renderer: RowRenderer, run: RunMotions, i: int, frames: int):
-    """Yields the pictures of iteration i (0-based), then None for each held frame."""
-    motions = [run.motions[m] for m in run.motion_of[i]]
-    rgba = colours(run.history[i])
-    longest = max(len(m) for m in motions)
-    for f in range(longest):
-        yield renderer.render(np.array([m[min(f, len(m) - 1)] for m in motions]), rgba)
-    for _ in range(frames - longest):
-        yield None
 
 
 def _png(picture: np.ndarray) -> bytes:
