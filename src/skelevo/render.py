@@ -544,7 +544,8 @@ def _png(picture: np.ndarray) -> bytes:
     from PIL import Image
 
     buffer = io.BytesIO()
-    Image.fromarray(picture).save(buffer, format="PNG", optimize=True)
+    # zlib's default level: a sixth of optimize=True's time for a file 5 % larger.
+    Image.fromarray(picture).save(buffer, format="PNG", compress_level=6)
     return buffer.getvalue()
 
 
