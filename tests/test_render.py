@@ -207,17 +207,22 @@ def test_two_rendering_processes_give_every_frame_byte_for_byte_as_one_process_d
     assert len(set(alone)) > len(alone) // 2 and {len(p) for p in alone} == {width * height * 3}
 
 
-def test_the_finite_floor_draws_every_pixel_as_mujocos_infinite_floor(motions):
-    row = motions.motion_of[0]
-    rgba = colours(motions.history[0])
-    qposes = [np.array([motions.motions[m][min(f, len(motions.motions[m]) - 1)] for m in row]) for f in (0, 30)]
-    pictures = {}
-    for finite in (True, False):
-        with RowRenderer(motions.scene.model, motions.goal, len(row), WIDTH, finite=finite) as renderer:
-            pictures[finite] = [renderer.render(q, rgba).copy() for q in qposes]
-    for fast, reference in zip(pictures[True], pictures[False], strict=True):
-        np.testing.assert_array_equal(fast, reference)
-    assert not np.array_equal(*pictures[True])  # the poses differ, and so do the pictures
+def test_the_finite_floor_draws_the_pictures_of_mujocos_infinite_floor_but_for_stray_pixels(motions):
+    # Its quads are the infinite floor's, their corners rounded another way: where a body
+    # lies on the floor, a rare pixel can resolve the depth tie the other way.
+    n = motions.motion_of.shape[1]
+    with (
+        RowRenderer(motions.scene.model, motions.goal, n, WIDTH, finite=True) as fast,
+        RowRenderer(motions.scene.model, motions.goal, n, WIDTH, finite=False) as reference,
+    ):
+        differing = shown = 0
+        for i, row in enumerate(motions.motion_of):
+            rgba = colours(motions.history[i])
+            for f in range(0, max(len(motions.motions[m]) for m in row), 2):
+                qpos = np.array([motions.motions[m][min(f, len(motions.motions[m]) - 1)] for m in row])
+                differing += int((fast.render(qpos, rgba) != reference.render(qpos, rgba)).any(axis=2).sum())
+                shown += fast.width * fast.height
+    assert differing <= shown * 1e-5
 
 
 def test_labels_drawn_once_per_iteration_give_the_pixels_pillows_text_gives(motions):

@@ -107,8 +107,9 @@ def finite_floor(model: mujoco.MjModel, cells: int = 16) -> np.ndarray:
     MuJoCo draws an infinite plane as a 200 x 200 grid of quads spanning 2.1 zfar (its
     lighting is per vertex), about 0.99 m each here: 160,000 vertices a frame, a third of
     the frame's time with software OpenGL. A finite plane of half-size cells * d whose
-    grid is d / 2 gets its grid lines at the same multiples of d, so every pixel stays
-    the same (tests/test_render.py compares them)."""
+    grid is d / 2 gets its grid lines at the same multiples of d (rounded another way),
+    so the pictures are the same but for a stray pixel where a body lies on the floor
+    (1 px in 2 of the 314 frames of the default run at 480 px; tests/test_render.py)."""
     zfar = model.vis.map.zfar * model.stat.extent  # m, as MuJoCo's makePlane computes it
     step = 2.1 * zfar / (mujoco.mjMAXPLANEGRID - 2)
     d = (2.1 * zfar + 2 * step) / mujoco.mjMAXPLANEGRID  # m, the infinite floor's quad
