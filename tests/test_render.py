@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -12,7 +13,17 @@ from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
-from skelevo.render import FramePool, Labels, NoOpenGL, RowRenderer, annotate, colours, frame_size, probe_gl
+from skelevo.render import (
+    FramePool,
+    Labels,
+    NoOpenGL,
+    RowRenderer,
+    annotate,
+    colours,
+    frame_size,
+    probe_gl,
+    render_run,
+)
 from skelevo.replay import replay_run
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
@@ -235,3 +246,14 @@ def test_labels_drawn_once_per_iteration_give_the_pixels_pillows_text_gives(moti
         reference = annotate(picture, record, iterations)
         assert Labels(record, iterations, width, height).draw(picture) == reference.tobytes()
         assert not np.array_equal(reference, picture)  # there is text
+
+
+def test_a_rendering_process_that_fails_says_why_and_leaves_the_run_directory_as_it_was(run_dir, tmp_path, monkeypatch):
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    before = sorted(p.name for p in copy.iterdir())
+    monkeypatch.setenv("MUJOCO_GL", "nonexistent")  # this process has its OpenGL already; the workers fail
+    with pytest.raises(RuntimeError, match="rendering process failed.*MUJOCO_GL"):
+        render_run(copy, width=WIDTH, fps=FPS, workers=2)
+    assert sorted(p.name for p in copy.iterdir()) == before  # no half-written video, nothing left over
+    assert (copy / "run.mp4").read_bytes() == (run_dir / "run.mp4").read_bytes()

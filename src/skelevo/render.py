@@ -458,8 +458,10 @@ class FramePool:
     def close(self) -> None:
         for process in self._processes:
             for pipe in (process.stdin, process.stdout):
-                if pipe is not None and not pipe.closed:
+                try:
                     pipe.close()
+                except BrokenPipeError:
+                    pass  # a worker that failed at start: its error is told by _last_words
             try:
                 process.wait(5.0)
             except subprocess.TimeoutExpired:
