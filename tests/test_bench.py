@@ -67,3 +67,12 @@ def test_seed_ranges_that_are_empty_or_malformed_are_one_line_errors(tmp_path, c
         err = capsys.readouterr().err
         assert status == 2 and err.count("\n") == 1 and "A:B" in err
     assert not (tmp_path / "b.json").exists()
+
+
+def test_run_times_the_command_with_its_cpu_time_and_the_load_beside_each_repetition():
+    res = bench.run_command(2, ["--max-iterations", "1", "--threads", "1", "--no-render", "--no-export"])
+    assert res["exit_status"] in ([0, 0], [1, 1])  # 1: not every skeleton stands after one iteration
+    assert len(res["wall_s"]) == len(res["cpu_s"]) == len(res["load_1min_before_after"]) == 2
+    assert all(cpu > 0 for cpu in res["cpu_s"])  # the child's time is counted, not the parent's
+    assert all(len(pair) == 2 for pair in res["load_1min_before_after"])
+    assert "CPU time" in bench.run_markdown(res) and "load average" in bench.run_markdown(res)

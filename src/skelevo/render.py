@@ -55,7 +55,7 @@ BOX_RGBA = (0.95, 0.95, 0.90, 0.16)  # B1-B3: pale, so that they do not change a
 FLOOR_RGBA = (0.62, 0.62, 0.60, 1.0)
 SKY_RGBA = (0.86, 0.88, 0.90, 1.0)  # the backdrop and the fog that blends the floor into it
 
-WIDTH, FPS = 960, 20.0  # px, frames/s of the video by default; about 0.04 CPU-s a frame with Mesa llvmpipe
+WIDTH, FPS = 960, 20.0  # px, frames/s of the video by default; about 0.02 CPU-s a frame with Mesa llvmpipe
 SPACING = 0.7  # m between neighbouring skeletons, wider than the widest box (B1: 0.5 m)
 FOVY = 20.0  # degrees; a long lens, so that the row is seen nearly square on
 ELEVATION = -10.0  # degrees; from slightly above, so that the floor box B1 shows
