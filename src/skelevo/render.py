@@ -381,8 +381,8 @@ class FramePool:
     """Processes that render a run's pictures (workers), started at once so that they load
     while the parent re-simulates; with one worker, this process renders.
 
-    Each worker is a fresh interpreter (``python -c``, so that it works whatever the
-    parent's main module is) with its own OpenGL context, and renders every workers-th
+    Each worker is a fresh interpreter (``python -c`` with the parent's import path, so
+    that it works whatever the parent's main module is) with its own OpenGL context, and renders every workers-th
     distinct frame; the pictures come back in video order, the same bytes whichever
     process made them (tests/test_render.py compares them)."""
 
@@ -392,11 +392,11 @@ class FramePool:
         self._stderr: list = []  # a file per worker: what it says when it fails
         if self.workers == 1:
             return
-        package = str(Path(__file__).resolve().parents[1])  # this skelevo, not another installed one
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [package, os.environ.get("PYTHONPATH")]))}
         # One process per core already: Mesa's rasteriser threads would only contend with them.
-        env.setdefault("LP_NUM_THREADS", "0")
-        command = [sys.executable, "-c", "from skelevo.render import _render_worker; _render_worker()"]
+        env = {"LP_NUM_THREADS": "0", **os.environ}
+        # The parent's import path, so that the worker runs this skelevo (a checkout, a notebook's path).
+        start = f"import sys; sys.path[:] = {sys.path!r}; from skelevo.render import _render_worker; _render_worker()"
+        command = [sys.executable, "-c", start]
         try:
             for _ in range(self.workers):
                 self._stderr.append(tempfile.TemporaryFile())
