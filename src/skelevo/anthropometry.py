@@ -317,6 +317,7 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
         "feet": ["L-Foot", "R-Foot"],
         "hips": ["L-Hip", "R-Hip"],
         "head": "Head",
+        "hands": ["L-Hand", "R-Hand"],
         "bones": [{"index": b.pop("index"), **b} for b in bones],
     }
 

@@ -12,7 +12,7 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import tomli_w
 from pydantic import (
@@ -71,6 +71,66 @@ class Box(_Section):
         if not v[0] < v[1]:
             raise ValueError(f"expected [min, max] with min < max (a box of some size), found [{v[0]}, {v[1]}]")
         return v
+
+
+PARTS = ("feet", "heels", "toes", "hips", "buttocks", "head", "hands", "knees", "elbows", "trunk", "back")
+"""Body parts a stage goal or a start may name (resolved per skeleton by skelevo.parts)."""
+PartName = Literal["feet", "heels", "toes", "hips", "buttocks", "head", "hands", "knees", "elbows", "trunk", "back"]
+Z_REACH = 1.0
+"""No part's point reaches above this multiple of stature (hips: of the standing hip height)."""
+
+
+class Region(_Section):
+    """Where a part must be at the end of a stage; an axis left out is unbounded. x, y: m
+    relative to the centre of the feet in the stage's start state; z: a multiple of the
+    body's stature (for ``hips``: of its standing hip height, as B2)."""
+
+    x: Interval | None = None
+    y: Interval | None = None
+    z: Interval | None = None
+
+    @field_validator("x", "y", "z")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None and not v[0] < v[1]:
+            raise ValueError(f"expected [min, max] with min < max (an empty region is never reached), found [{v[0]}, {v[1]}]")
+        return v
+
+
+class GoalConfig(_Section):
+    """A stage's goal, generalising B1-B3: a region per named part and the parts that
+    must rest on the floor (every bone of the part within ``fitness.ground_tolerance``)."""
+
+    feet: Region | None = None
+    heels: Region | None = None
+    toes: Region | None = None
+    hips: Region | None = None
+    buttocks: Region | None = None
+    head: Region | None = None
+    hands: Region | None = None
+    knees: Region | None = None
+    elbows: Region | None = None
+    trunk: Region | None = None
+    back: Region | None = None
+    contacts: list[PartName] = Field(default_factory=list)
+
+    def regions(self) -> dict[str, Region]:
+        """Returns part name -> region of the parts this goal places."""
+        return {name: r for name in PARTS if (r := getattr(self, name)) is not None}
+
+    @model_validator(mode="after")
+    def _reachable(self) -> GoalConfig:
+        if not self.regions() and not self.contacts:
+            raise ValueError("goal: names no region and no contact (leave the goal out for the paper's B1-B3)")
+        for name, region in self.regions().items():
+            if region.z is not None and region.z[0] > Z_REACH:
+                unit = "standing hip height" if name == "hips" else "stature"
+                raise ValueError(f"goal.{name}.z: [{region.z[0]:g}, {region.z[1]:g}] x {unit} is above what any body reaches ({Z_REACH:g})")
+            if region.z is not None and region.z[1] <= 0:
+                raise ValueError(f"goal.{name}.z: [{region.z[0]:g}, {region.z[1]:g}] is below the floor")
+        if len(set(self.contacts)) != len(self.contacts):
+            raise ValueError("goal.contacts: a part is listed twice")
+        return self
 
 
 class PhysicsConfig(_Section):
@@ -217,6 +277,8 @@ class FitnessConfig(_Section):
     """Fitness added per metre of violation of the two limits above."""
     unsettled_penalty: NonNegativeFloat = 1.0
     """Fitness added when the skeleton never settled, dimensionless."""
+    goal: GoalConfig | None = None
+    """A stage's goal (set from ``[stages.goal]``); None: the paper's B1-B3 above."""
 
 
 class PoseConfig(_Section):
@@ -306,6 +368,41 @@ class EvolutionConfig(_Section):
     far, and success means that many distinct genomes stand."""
 
 
+STAGE_SECTIONS = ("physics", "tone", "forces", "fitness", "evolution")
+"""The config sections a stage may set on top of the task (a partial table each)."""
+
+
+class StageConfig(_Section):
+    """One stage of a task: from the previous stage's end (or the start) to this key pose."""
+
+    name: Annotated[str, Field(pattern=r"^[a-z0-9][a-z0-9-]*$", max_length=40)]
+    """Lowercase letters, digits and '-', unique in the task."""
+    hold_time: PositiveFloat = 5.0
+    """How long the goal must hold, static, s (this stage's physics.static_time; 5 s at the
+    last stage, as the paper)."""
+    key_pose: PoseConfig = PoseConfig()
+    """The tone's target of this stage (root_pitch is ignored); default: standing."""
+    goal: GoalConfig | None = None
+    """Regions and floor contacts; None: the paper's B1-B3 (fitness.*_box)."""
+    physics: dict[str, Any] = Field(default_factory=dict)
+    tone: dict[str, Any] = Field(default_factory=dict)
+    forces: dict[str, Any] = Field(default_factory=dict)
+    fitness: dict[str, Any] = Field(default_factory=dict)
+    evolution: dict[str, Any] = Field(default_factory=dict)
+
+
+class StartConfig(_Section):
+    """A task's start, found for the body given by ``skelevo.start_pose``."""
+
+    posture: str
+    """A template of joint angles and root pitch to start the search from (e.g. "supine")."""
+    contacts: list[PartName] = Field(default_factory=list)
+    """Parts that must rest on the floor (or seat)."""
+    pose: PoseConfig | None = None
+    """Overrides the template's angles."""
+    seat: bool = False
+
+
 class Config(_Section):
     seed: Annotated[int, Field(ge=0)] = 0
     skeleton: str = "adult-male"
@@ -322,6 +419,28 @@ class Config(_Section):
     fitness: FitnessConfig = FitnessConfig()
     scene: SceneConfig = SceneConfig()
     evolution: EvolutionConfig = EvolutionConfig()
+    start: StartConfig | None = None
+    """The task's start; None: ``poses.seated`` (reached as ``poses.reach`` says)."""
+    stages: list[StageConfig] = Field(default_factory=list)
+    """The task's stages, learned in order; empty: one stage, the paper's rise to standing."""
+
+    def model_dump(self, **kwargs: Any) -> dict[str, Any]:
+        """The config as plain data; keys left at None, and ``stages`` when there are none,
+        are left out (TOML has no null, and a config without stages reads as before)."""
+        kwargs.setdefault("exclude_none", True)
+        data = super().model_dump(**kwargs)
+        if not self.stages:
+            data.pop("stages", None)
+        return data
+
+    @field_validator("stages")
+    @classmethod
+    def _stages(cls, v: list[StageConfig]) -> list[StageConfig]:
+        names = [stage.name for stage in v]
+        for k, name in enumerate(names):
+            if name in names[:k]:
+                raise ValueError(f"stage name {name!r} is used twice")
+        return v
 
     @model_validator(mode="after")
     def _timing(self) -> Config:
@@ -361,36 +480,75 @@ def _locate(model: type[BaseModel], loc: tuple) -> tuple[type[BaseModel] | None,
     for part in loc[:-1]:
         field = current.model_fields.get(part) if current is not None else None
         ann = field.annotation if field is not None else None
-        current = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        # list[Section] and Section | None own the keys of Section
+        ann = next((a for a in (ann, *get_args(ann)) if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        current = ann
     return current, str(loc[-1]) if loc else ""
 
 
+def _toml_path(header: str) -> tuple[str, ...]:
+    return tuple(p.strip().strip('"') for p in header.split("."))
+
+
 def _line_of(text: str, loc: tuple) -> str:
-    """Returns " (line N)" for the line of ``text`` that sets the key at ``loc``, or ""."""
-    section, key = ".".join(str(p) for p in loc[:-1]), str(loc[-1])
-    table = ".".join(str(p) for p in loc)
-    current = ""
+    """Returns " (line N)" for the line of ``text`` that sets the key at ``loc`` (or, if
+    no line sets it, the nearest enclosing key or table), or "". Integers in ``loc`` index
+    arrays of tables (``[[stages]]``)."""
+    arrays: dict[tuple, int] = {}  # array-of-tables path -> index of its last table so far
+    places: dict[tuple, int] = {}  # full path (with array indices) -> line number
+    current: tuple = ()
+
+    def full(path: tuple[str, ...]) -> tuple:
+        out: tuple = ()
+        for part in path:
+            out += (part,)
+            if out in arrays:
+                out += (arrays[out],)
+        return out
+
     for number, line in enumerate(text.splitlines(), 1):
         stripped = line.split("#")[0].strip()
-        if stripped.startswith("["):
-            current = stripped.strip("[] ")
-            if current == table:  # the key is a table: its header
-                return f" (line {number})"
-        elif current == section and stripped.split("=")[0].strip().strip('"') == key:
-            return f" (line {number})"
+        if stripped.startswith("[["):
+            path = _toml_path(stripped.strip("[] "))
+            prefix = full(path[:-1]) + (path[-1],)
+            arrays[prefix] = arrays.get(prefix, -1) + 1
+            current = prefix + (arrays[prefix],)
+            places.setdefault(current, number)
+        elif stripped.startswith("["):
+            current = full(_toml_path(stripped.strip("[] ")))
+            places.setdefault(current, number)
+        elif "=" in stripped:
+            places.setdefault(current + (stripped.split("=")[0].strip().strip('"'),), number)
+    for end in range(len(loc), 0, -1):
+        if tuple(loc[:end]) in places:
+            return f" (line {places[tuple(loc[:end])]})"
     return ""
 
 
 _UNION_BRANCHES = {"int", "str", "float", "bool"}  # pydantic adds these to union error locations
 
 
-def _describe(error: dict, text: str) -> str:
-    full = tuple(p for p in error["loc"] if p not in _UNION_BRANCHES)
+def _key_text(loc: tuple) -> str:
+    """Returns a location as a person reads it: ``stages[2].tone.ramp_time`` (1-based stage)."""
+    out = ""
+    for part in loc:
+        out += f"[{part + 1}]" if isinstance(part, int) and out.endswith("stages") else (
+            f".{part}" if out else str(part)
+        )
+    return out
+
+
+def _describe(error: dict, text: str, prefix: tuple = ()) -> str:
+    full = tuple(p for p in error["loc"] if p not in _UNION_BRANCHES and not str(p).startswith("function-"))
+    if full[:1] == ("stages",) and len(full) > 1 and not isinstance(full[1], int):
+        full = full[1:]  # never: stages is a list
     loc = tuple(p for p in full if not isinstance(p, int))
-    key = ".".join(str(p) for p in full) or "(top level)"
-    where = key + (_line_of(text, loc) if loc else "")
+    key = _key_text(prefix + full) or "(top level)"
+    where = key + _line_of(text, prefix + full)
     if error["type"] == "extra_forbidden":
         owner, last = _locate(Config, loc)
+        if prefix == () and loc[:1] == ("stages",):
+            owner, last = _locate(StageConfig, loc[1:])
         hint = ""
         if owner is not None:
             known = list(owner.model_fields)
@@ -400,14 +558,50 @@ def _describe(error: dict, text: str) -> str:
     found = error.get("input")
     found_text = "" if isinstance(found, dict) else f", found {found!r}"
     message = error["msg"].removeprefix("Value error, ")
-    if not loc and error["type"] == "value_error" and ": " in message:  # a check across sections names its key
-        key, message = message.split(": ", 1)
-        where = key + _line_of(text, tuple(key.split(".")))
+    across = not full or full[-1] == "goal"  # a check across keys (a config's, a goal's) names its key
+    if across and error["type"] == "value_error" and ": " in message:
+        inner, message = message.split(": ", 1)
+        path = full[:-1] + tuple(inner.split(".")) if full else tuple(inner.split("."))
+        key = _key_text(prefix + path)
+        where = key + _line_of(text, prefix + path)
     if error["type"] == "value_error" and "found" in message:
         found_text = ""  # the validator's message already says what it found
     if error["type"] in ("model_type", "model_attributes_type", "dict_type"):
         message = "expected a table of keys"
     return f"{where}: {message}{found_text}"
+
+
+def stage_config(config: Config, k: int) -> Config:
+    """Returns the whole config of stage k (0-based) of a staged config: the config
+    without its stages, then this stage's hold time (physics.static_time), key pose (the
+    tone's target, poses.standing) and goal (fitness.goal), then its partial sections (in
+    which the user's config file and command line are already merged, see with_overrides)."""
+    stage = config.stages[k]
+    data = config.model_dump()
+    data.pop("stages", None)
+    key_pose = {"root_pitch": 0.0, "joints": dict(stage.key_pose.joints)}
+    own = {"physics": {"static_time": stage.hold_time}, "poses": {"standing": key_pose}, "fitness": {}}
+    if stage.goal is not None:
+        own["fitness"]["goal"] = stage.goal.model_dump(exclude_none=True)
+    data = _merge(data, own)
+    data = _merge(data, {s: getattr(stage, s) for s in STAGE_SECTIONS if getattr(stage, s)})
+    return Config.model_validate(data)
+
+
+def _check_stages(config: Config, source: str, text: str) -> None:
+    """Raises ConfigError (file, key, line) unless every stage resolves to a valid config."""
+    for k in range(len(config.stages)):
+        try:
+            stage_config(config, k)
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            stage = config.stages[k]
+            loc = tuple(error["loc"])
+            if loc[:2] == ("fitness", "goal"):
+                error = {**error, "loc": ("goal", *loc[2:])}
+            elif loc[:2] == ("physics", "static_time") and "static_time" not in stage.physics:
+                error = {**error, "loc": ("hold_time",)}
+            raise ConfigError(f"{source}: {_describe(error, text, ('stages', k))}") from None
 
 
 def parse_config(data: dict, source: str = "<config>", text: str = "") -> Config:
@@ -416,9 +610,11 @@ def parse_config(data: dict, source: str = "<config>", text: str = "") -> Config
     Keys missing from ``data`` keep their defaults. Raises ConfigError naming ``source``.
     """
     try:
-        return Config.model_validate(data)
+        config = Config.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(f"{source}: {_describe(exc.errors()[0], text)}") from None
+    _check_stages(config, source, text)
+    return config
 
 
 def _read_toml(path: str | Path | None) -> tuple[dict, str, str]:
@@ -456,7 +652,7 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
         if Path(value).is_file():  # recorded absolute, so that the run's config.toml loads from anywhere
             names[key] = str(Path(value).resolve())
     try:
-        task_document, task_source = load_task(names["task"])
+        task_document, task_source, task_text = load_task(names["task"])
     except ConfigError as exc:  # named where the choice was made: the command line or the file
         raise ConfigError(f"{'--task' if task else f'{source}: task'}: {exc}") from None
     try:
@@ -464,7 +660,7 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     except ConfigError as exc:
         raise ConfigError(f"{'--skeleton' if skeleton else f'{source}: skeleton'}: {exc}") from None
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
-    config = with_overrides(config, common, task_source)
+    config = with_overrides(config, common, task_source, task_text)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")
     config = with_overrides(config, data, source, text)  # unset keys keep the default's
     return with_overrides(config, names, "command line")
@@ -474,9 +670,15 @@ def with_overrides(config: Config, overrides: dict, source: str, text: str = "")
     """Returns ``config`` with the keys of a partial config document replaced, validated.
 
     overrides: nested like the TOML file ({"forces": {"chi": 10}}). Raises ConfigError
-    naming ``source``.
+    naming ``source``. Overrides of a staged config that do not set the stages themselves
+    apply to every stage too: what a user's config file or command line sets wins over
+    what a stage sets (defaults < task < stage < --config file < command line).
     """
-    return parse_config(_merge(config.model_dump(), overrides), source, text)
+    data = _merge(config.model_dump(), overrides)
+    layer = {k: v for k, v in overrides.items() if k in STAGE_SECTIONS and isinstance(v, dict)}
+    if config.stages and "stages" not in overrides and layer:
+        data["stages"] = [_merge(stage, layer) for stage in data["stages"]]
+    return parse_config(data, source, text)
 
 
 def _merge(base: dict, override: dict) -> dict:

@@ -19,13 +19,13 @@ from typing import Protocol
 import numpy as np
 
 from skelevo.config import Config
-from skelevo.fitness import Fitness, Goal, make_goal, score
+from skelevo.fitness import Fitness, Goal, StageGoal, make_goal, score
 from skelevo.impulses import ImpulsePlan
-from skelevo.simulation import Outcome, Scene, Simulator, make_scene
+from skelevo.simulation import Outcome, Scene, Simulator, StageStart, make_scene
 
 
 def evaluate(
-    simulator: Simulator, goal: Goal, genomes: np.ndarray, keep_trajectory: bool = False
+    simulator: Simulator, goal: Goal | StageGoal, genomes: np.ndarray, keep_trajectory: bool = False
 ) -> tuple[Fitness, Outcome]:
     """Returns the fitness and raw outcome of each genome (n x n_active impulses, N·s).
 
@@ -63,9 +63,10 @@ class Backend(Protocol):
 class Evaluator:
     """Evaluates genomes for one experiment with a persistent native thread pool."""
 
-    def __init__(self, config: Config, threads: int | None = None):
-        self.scene: Scene = make_scene(config)
-        self.goal: Goal = make_goal(self.scene)
+    def __init__(self, config: Config, threads: int | None = None, start: StageStart | None = None):
+        """start: a chained stage's start (skelevo.stages); None: the config's start pose."""
+        self.scene: Scene = make_scene(config, start)
+        self.goal: Goal | StageGoal = make_goal(self.scene)
         self.simulator = Simulator(self.scene, threads=config.threads if threads is None else threads)
 
     @property

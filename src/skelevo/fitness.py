@@ -24,6 +24,12 @@ stands:
 Box footprints are relative to the centre of the feet in the seated start state (x, y);
 the height bands of B2 and B3 are placed from the body's own dimensions: multiples of its
 standing hip height (leg length) and of its stature.
+
+A stage with a goal (``fitness.goal``, from a task's ``[stages.goal]``) generalises B1-B3:
+Psi1 is the sum over its regions of the largest distance of a part's points to the
+part's region (the directed Hausdorff distance, 0 inside), Psi2 the sum over its contact
+parts of the largest height of one of the part's bones above ``ground_tolerance``, Psi3
+is 0; plausibility and settling are as above. Psi is 0 exactly when the goal holds.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skelevo.config import Box, FitnessConfig
+from skelevo.config import Box, FitnessConfig, GoalConfig
+from skelevo.parts import PartReader
 from skelevo.simulation import Outcome, Scene
 
 
@@ -62,16 +69,64 @@ class Goal:
     hips: tuple[np.ndarray, np.ndarray]
     head: tuple[np.ndarray, np.ndarray]
 
+    @property
+    def boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Returns the boxes to draw, (lower, upper) m."""
+        return [self.feet, self.hips, self.head]
 
-def make_goal(scene: Scene) -> Goal:
-    """Returns the boxes placed around the feet of the seated start state."""
-    cfg: FitnessConfig = scene.config.fitness
+
+@dataclass(frozen=True)
+class StageGoal:
+    """A stage's goal in world coordinates: part -> (lower, upper) region corners, m
+    (+-inf where unbounded), the contact parts, the ground tolerance (m), and the centre
+    of the stage's start feet the regions are placed from (x, y)."""
+
+    origin: np.ndarray
+    regions: dict[str, tuple[np.ndarray, np.ndarray]]
+    contacts: tuple[str, ...]
+    tolerance: float
+    reader: PartReader
+
+    @property
+    def boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Returns the regions to draw, (lower, upper) m, unbounded sides cut at 1 m
+        around the origin and at 0-2.2 m height."""
+        near = np.array([self.origin[0] - 1.0, self.origin[1] - 1.0, 0.0])
+        far = np.array([self.origin[0] + 1.0, self.origin[1] + 1.0, 2.2])
+        return [(np.maximum(lo, near), np.minimum(hi, far)) for lo, hi in self.regions.values()]
+
+
+def _start_feet_centre(scene: Scene) -> np.ndarray:
     model = scene.model
     data = mujoco.MjData(model)
     mujoco.mj_setState(model, data, scene.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data)
     soles = data.sensordata[scene.built.sensors.soles].reshape(-1, 3)
-    origin = soles[:, :2].mean(axis=0)
+    return soles[:, :2].mean(axis=0)
+
+
+def _stage_goal(scene: Scene, goal: GoalConfig, origin: np.ndarray) -> StageGoal:
+    leg, stature = scene.built.standing_hip_height, scene.built.skeleton.stature
+    regions = {}
+    for name, region in goal.regions().items():
+        scale = leg if name == "hips" else stature
+        bounds = [
+            (origin[0] + region.x[0], origin[0] + region.x[1]) if region.x else (-np.inf, np.inf),
+            (origin[1] + region.y[0], origin[1] + region.y[1]) if region.y else (-np.inf, np.inf),
+            (scale * region.z[0], scale * region.z[1]) if region.z else (-np.inf, np.inf),
+        ]
+        regions[name] = (np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds]))
+    tol = scene.config.fitness.ground_tolerance
+    return StageGoal(origin, regions, tuple(goal.contacts), tol, PartReader(scene.built))
+
+
+def make_goal(scene: Scene) -> Goal | StageGoal:
+    """Returns the boxes placed around the feet of the seated start state (or, for a stage
+    with a goal, its regions placed so)."""
+    cfg: FitnessConfig = scene.config.fitness
+    origin = _start_feet_centre(scene)
+    if cfg.goal is not None:
+        return _stage_goal(scene, cfg.goal, origin)
     tol = cfg.ground_tolerance
     leg, stature = scene.built.standing_hip_height, scene.built.skeleton.stature
     return Goal(
@@ -116,20 +171,42 @@ class Fitness:
         return "not standing"
 
 
-def score(scene: Scene, goal: Goal, genomes: np.ndarray, outcome: Outcome) -> Fitness:
+def stage_distances(scene: Scene, goal: StageGoal, final_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (region distance, contact distance) of each final state (n x nstate), m."""
+    nq = scene.model.nq
+    regions, contacts = np.zeros(len(final_state)), np.zeros(len(final_state))
+    for i, state in enumerate(final_state):
+        if not np.isfinite(state).all():
+            regions[i] = np.inf
+            continue
+        goal.reader.pose(state[1 : 1 + nq])
+        regions[i] = sum(
+            float(distance_to_box(goal.reader.points(name), lo, hi).max()) for name, (lo, hi) in goal.regions.items()
+        )
+        contacts[i] = sum(
+            float(np.maximum(goal.reader.floor_gaps(name) - goal.tolerance, 0.0).max()) for name in goal.contacts
+        )
+    return regions, contacts
+
+
+def score(scene: Scene, goal: Goal | StageGoal, genomes: np.ndarray, outcome: Outcome) -> Fitness:
     """Returns the fitness of each genome (n x n_active, N·s) from its simulated outcome."""
     cfg = scene.config.fitness
     layout = scene.built.sensors
     final = outcome.final_sensors
     n = len(final)
-    soles = final[:, layout.soles].reshape(n, -1, 3)
-    hips = final[:, layout.hips].reshape(n, -1, 3).mean(axis=1)
-    head = final[:, layout.head]
     final_com = final[:, layout.com][:, 2]
 
-    psi1 = distance_to_box(soles, *goal.feet).max(axis=1)
-    psi2 = distance_to_box(hips, *goal.hips)
-    psi3 = distance_to_box(head, *goal.head)
+    if isinstance(goal, StageGoal):
+        psi1, psi2 = stage_distances(scene, goal, outcome.final_state)
+        psi3 = np.zeros(n)
+    else:
+        soles = final[:, layout.soles].reshape(n, -1, 3)
+        hips = final[:, layout.hips].reshape(n, -1, 3).mean(axis=1)
+        head = final[:, layout.head]
+        psi1 = distance_to_box(soles, *goal.feet).max(axis=1)
+        psi2 = distance_to_box(hips, *goal.hips)
+        psi3 = distance_to_box(head, *goal.head)
     upright = psi1 + psi2 + psi3 == 0
     com_limit = np.where(upright, final_com, np.maximum(final_com, scene.built.standing_com_height))
     com_limit = com_limit + cfg.max_com_rise

@@ -44,22 +44,23 @@ class InitialPose:
 
 def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
     """Returns the qpos (nq,) of a config pose on the floor, or raises ConfigError naming
-    ``poses.<key>`` for an unknown joint, a wrong number of angles or one out of range."""
+    ``key`` (e.g. "poses.seated") for an unknown joint, a wrong number of angles or one out
+    of range."""
     skeleton = built.skeleton
     for name, angles in pose.joints.items():
         joint = next((j for j in skeleton.joints if j.name == name and j.type == "hinge"), None)
         if joint is None:
             known = ", ".join(j.name for j in skeleton.joints if j.type == "hinge")
-            raise ConfigError(f"poses.{key}.joints: unknown joint {name!r}; joints are {known}")
+            raise ConfigError(f"{key}.joints: unknown joint {name!r}; joints are {known}")
         if len(angles) != len(joint.dofs):
             raise ConfigError(
-                f"poses.{key}.joints.{name}: expected one angle per dof ({len(joint.dofs)}), found {len(angles)}"
+                f"{key}.joints.{name}: expected one angle per dof ({len(joint.dofs)}), found {len(angles)}"
             )
         for k, (angle, dof) in enumerate(zip(angles, joint.dofs, strict=True)):
             lo, hi = dof.range_deg
             if not lo <= angle <= hi:
                 raise ConfigError(
-                    f"poses.{key}.joints.{name}[{k}]: {angle:g} deg is outside the joint range [{lo:g}, {hi:g}]"
+                    f"{key}.joints.{name}[{k}]: {angle:g} deg is outside the joint range [{lo:g}, {hi:g}]"
                 )
     return pose_qpos(built, pose.joints, pose.root_pitch)
 
@@ -68,10 +69,12 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
     poses = config.poses
-    checked_pose(built, poses.lying, "lying")  # validated; the script interpolates its angles
-    seated = checked_pose(built, poses.seated, "seated")
-    standing = checked_pose(built, poses.standing, "standing")
-    via = checked_pose(built, poses.via, "via")
+    if config.start is not None:  # the start-pose finder (skelevo.start_pose) is not part of this build yet
+        raise ConfigError("start: finding a start pose is not available yet; give the start as [poses.seated]")
+    checked_pose(built, poses.lying, "poses.lying")  # validated; the script interpolates its angles
+    seated = checked_pose(built, poses.seated, "poses.seated")
+    standing = checked_pose(built, poses.standing, "poses.standing")
+    via = checked_pose(built, poses.via, "poses.via")
     seated_ctrl = seated[built.actuator_of_qpos]
     standing_ctrl = standing[built.actuator_of_qpos]
 

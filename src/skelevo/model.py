@@ -236,7 +236,7 @@ def pose_qpos(built: BuiltModel, joints: dict[str, list[float]], root_pitch_deg:
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
-    lowest = min(_lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] != 0)
+    lowest = min(lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] != 0)
     soles = np.array([data.site(s).xpos for s in range(model.nsite) if ":sole" in model.site(s).name])
     qpos[0] -= soles[:, 0].mean()
     qpos[1] -= soles[:, 1].mean()
@@ -253,7 +253,7 @@ def seat_under_hips(built: BuiltModel, qpos: np.ndarray, seat: SeatConfig) -> Pr
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
     hip_ids = {model.body(name).id for name in built.skeleton.hips}
-    top = min(_lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] in hip_ids)
+    top = min(lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] in hip_ids)
     if top <= 0.05:
         raise ConfigError(f"scene.seat: the hips of the start pose are {top:.3f} m above the floor; no room for a seat")
     centre = np.mean([data.xpos[i] for i in hip_ids], axis=0)
@@ -266,7 +266,7 @@ def seat_under_hips(built: BuiltModel, qpos: np.ndarray, seat: SeatConfig) -> Pr
     )
 
 
-def _lowest_point(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
+def lowest_point(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
     """Returns the lowest world z of geom g (box corners, sphere or capsule ends), m."""
     pos, mat, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
     kind = model.geom_type[g]

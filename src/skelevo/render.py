@@ -139,7 +139,8 @@ class RowRenderer:
         model.vis.map.fogend = (distance + 6.0) / model.stat.extent
         self.model = model
         self.data = mujoco.MjData(model)
-        per_skeleton = model.ngeom + 3  # its geoms and its three boxes
+        self.boxes = goal.boxes
+        per_skeleton = model.ngeom + len(self.boxes)  # its geoms and its boxes
         try:
             self._renderer = mujoco.Renderer(model, self.height, self.width, max_geom=population * per_skeleton + 8)
         except Exception as exc:
@@ -157,7 +158,6 @@ class RowRenderer:
         self.camera.azimuth, self.camera.elevation = 180.0, ELEVATION  # looking along -x, at their fronts
         self.camera.distance = distance
         self.camera.lookat[:] = [goal.origin[0], goal.origin[1], (VIEW_TOP + VIEW_BOTTOM) / 2]
-        self.boxes = [goal.feet, goal.hips, goal.head]
         self.backdrop = goal.origin[0] - 6.0  # m, x of the wall behind the row
 
     def close(self) -> None:

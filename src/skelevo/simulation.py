@@ -44,11 +44,14 @@ class Scene:
     standing_ctrl: np.ndarray  # (nu,) tone targets of the standing pose, rad
     via_ctrl: np.ndarray  # (nu,) tone targets of poses.via (used when tone.via_time > 0), rad
     settling: np.ndarray  # (frames x nq) the seated pose settling before time 0
+    chained: bool = False  # a stage after the first: it starts where the previous one ended
 
     @cached_property
     def script(self) -> np.ndarray:
         """Returns the motion before time 0: scripted lying-to-seated, then the settling,
-        (frames x nq) qpos at the physics timestep."""
+        (frames x nq) qpos at the physics timestep; nothing for a chained stage."""
+        if self.chained:
+            return self.settling
         return np.vstack([lying_to_seated(self.built, self.config), self.settling])
 
     @property
@@ -103,6 +106,7 @@ class Outcome:
     height, m. peak_foot_lift: highest lift of either foot's lowest sole point, m.
     settled: static for physics.static_time before physics.max_time. end_time: simulated
     time at the end, s. diverged: the physics blew up (non-finite state or stalled time).
+    final_state: (n x nstate) mjSTATE_FULLPHYSICS at the end (where a next stage starts).
     """
 
     final_sensors: np.ndarray
@@ -111,6 +115,7 @@ class Outcome:
     settled: np.ndarray
     end_time: np.ndarray
     diverged: np.ndarray
+    final_state: np.ndarray | None = None
     trajectory: list[np.ndarray] | None = None  # per skeleton (nstep x nstate), if asked
 
 
@@ -214,6 +219,7 @@ class Simulator:
             settled=settled,
             end_time=steps_done * h,
             diverged=diverged,
+            final_state=state,
             trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
         )
 
@@ -232,24 +238,46 @@ def _quiet_mujoco_log() -> None:
     log.set()
 
 
-def make_scene(config: Config) -> Scene:
-    """Returns the scene of an experiment: skeleton -> model (and props) -> initial pose -> impulses."""
+@dataclass(frozen=True)
+class StageStart:
+    """Where a stage after the first starts: the previous stage's settled end.
+
+    state: (nstate,) mjSTATE_FULLPHYSICS (its time is set to 0). ctrl: (nu,) the tone's
+    targets there (the previous stage's key pose), rad; the tone ramps from them.
+    """
+
+    state: np.ndarray
+    ctrl: np.ndarray
+
+
+def make_scene(config: Config, start: StageStart | None = None) -> Scene:
+    """Returns the scene of an experiment: skeleton -> model (and props) -> initial pose -> impulses.
+
+    start: for a stage after the first, its chained start; None: the config's start pose,
+    settled (``initial_pose``)."""
     _quiet_mujoco_log()
     skeleton = load_skeleton(config.skeleton)
     built = build_model(skeleton, config.physics, config.tone)
     if config.scene.seat.enabled:  # placed under the start pose, so the model is built twice
-        seated = checked_pose(built, config.poses.seated, "seated")
+        seated = checked_pose(built, config.poses.seated, "poses.seated")
         seat = seat_under_hips(built, seated, config.scene.seat)
         built = build_model(skeleton, config.physics, config.tone, props=(seat,))
     plan = make_plan(skeleton, config.forces, config.physics.timestep)
-    start = make_initial_pose(built, config)
+    if start is not None:
+        standing = checked_pose(built, config.poses.standing, "poses.standing")[built.actuator_of_qpos]
+        via = checked_pose(built, config.poses.via, "poses.via")[built.actuator_of_qpos]
+        state = np.array(start.state, dtype=float)
+        state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
+        settling = np.empty((0, built.model.nq))
+        return Scene(built, plan, config, state, np.array(start.ctrl), standing, via, settling, chained=True)
+    initial = make_initial_pose(built, config)
     return Scene(
         built=built,
         plan=plan,
         config=config,
-        seated_state=start.seated_state,
-        seated_ctrl=start.seated_ctrl,
-        standing_ctrl=start.standing_ctrl,
-        via_ctrl=start.via_ctrl,
-        settling=start.settling,
+        seated_state=initial.seated_state,
+        seated_ctrl=initial.seated_ctrl,
+        standing_ctrl=initial.standing_ctrl,
+        via_ctrl=initial.via_ctrl,
+        settling=initial.settling,
     )

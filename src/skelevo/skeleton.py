@@ -9,6 +9,7 @@ it) and its backward sequence (the path from it to the root).
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass
 from functools import cached_property
@@ -87,6 +88,7 @@ class Skeleton:
     hips: tuple[str, ...]  # bones whose origins' centroid is the hips of Eq. 3 (B2)
     head: str  # the bone whose first geom's centre is the head of Eq. 4 (B3)
     sex: str = ""
+    hands: tuple[str, ...] = ()  # the hand bones (stage goals); () in a file: the leaves not feet or head
 
     def bone(self, key: int | str) -> Bone:
         """Returns the bone with this 1-based index or name."""
@@ -186,6 +188,7 @@ def _parse(data: dict, source: str) -> Skeleton:
             hips=tuple(data["hips"]),
             head=data["head"],
             sex=str(data.get("sex", "")),
+            hands=tuple(data.get("hands", ())),
         )
     except (KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, ConfigError):
@@ -205,9 +208,13 @@ def _parse(data: dict, source: str) -> Skeleton:
         if b.parent is not None and b.parent not in seen:
             raise fail(f"bone {b.name!r}: parent {b.parent!r} must be listed before it")
         seen.add(b.name)
-    for name in (*skeleton.feet, *skeleton.hips, skeleton.head):
+    for name in (*skeleton.feet, *skeleton.hips, skeleton.head, *skeleton.hands):
         if name not in seen:
-            raise fail(f"unknown bone {name!r} named as foot, hip or head")
+            raise fail(f"unknown bone {name!r} named as foot, hip, head or hand")
+    if not skeleton.hands:  # a file from before the hands role: the leaves that are neither feet nor head
+        leaves = [b.name for b in skeleton.bones if not skeleton.children(b.name)]
+        hands = tuple(n for n in leaves if n not in (*skeleton.feet, skeleton.head))
+        skeleton = dataclasses.replace(skeleton, hands=hands)
     return skeleton
 
 

@@ -22,7 +22,9 @@ from pathlib import Path
 
 from skelevo.errors import ConfigError
 
-TASK_KEYS = {"description", "skeleton", "physics", "poses", "tone", "forces", "fitness", "scene", "evolution"}
+TASK_KEYS = {
+    "description", "skeleton", "start", "stages", "physics", "poses", "tone", "forces", "fitness", "scene", "evolution"
+}  # fmt: skip
 
 
 def shipped_tasks() -> list[str]:
@@ -36,8 +38,9 @@ def skeleton_key(skeleton: str) -> str:
     return Path(skeleton).name.removesuffix(".toml").removesuffix(".skeleton")
 
 
-def load_task(name_or_path: str) -> tuple[dict, str]:
-    """Returns (the task document, its source name) of a shipped task name or a .toml path."""
+def load_task(name_or_path: str) -> tuple[dict, str, str]:
+    """Returns (the task document, its source name, its text) of a shipped task name or a
+    .toml path."""
     path = Path(name_or_path)
     if path.suffix == ".toml":
         try:
@@ -60,7 +63,7 @@ def load_task(name_or_path: str) -> tuple[dict, str]:
     sections = data.get("skeleton", {})
     if not isinstance(sections, dict) or not all(isinstance(v, dict) for v in sections.values()):
         raise ConfigError(f"{source}: skeleton must be a table of [skeleton.NAME] sections")
-    return data, source
+    return data, source, text
 
 
 def task_overrides(task: dict, skeleton: str) -> tuple[dict, dict]:

@@ -60,7 +60,7 @@ def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = Non
         handle.cam.lookat[:] = [goal.origin[0], goal.origin[1], 0.8]  # the body, from the front left
         handle.cam.distance, handle.cam.azimuth, handle.cam.elevation = 4.0, 150.0, -15.0
         scn = handle.user_scn
-        for lower, upper in (goal.feet, goal.hips, goal.head):
+        for lower, upper in goal.boxes:
             add_box(scn, lower, upper, BOX_RGBA)
         frame = 0
         while handle.is_running():
