@@ -58,9 +58,10 @@ def _records_json(records: Records) -> dict:
 
 
 def save_checkpoint(
-    run_dir: Path, config: Config, optimizer: Optimizer, result: EvolutionResult, timings: dict
+    run_dir: Path, config: Config, optimizer: Optimizer, result: EvolutionResult, timings: dict, name: str = CHECKPOINT
 ) -> None:
-    """Writes the checkpoint of ``result`` (the run so far) into the run directory."""
+    """Writes the checkpoint of ``result`` (the run so far) into the run directory as
+    ``name`` (a staged run keeps one per stage)."""
     last = result.history[-1]
     body = {
         "optimizer": optimizer.name,
@@ -78,13 +79,13 @@ def save_checkpoint(
         "timings": timings,
     }
     document = {"format": FORMAT, "sha256": _sha256(body), "body": body}
-    write_atomic(Path(run_dir) / CHECKPOINT, (json.dumps(document, allow_nan=False) + "\n").encode())
+    write_atomic(Path(run_dir) / name, (json.dumps(document, allow_nan=False) + "\n").encode())
 
 
-def saved_iteration(run_dir: Path) -> int:
+def saved_iteration(run_dir: Path, name: str = CHECKPOINT) -> int:
     """Returns the last iteration the run directory's checkpoint holds (0: none readable)."""
     try:
-        return int(json.loads((Path(run_dir) / CHECKPOINT).read_text())["body"]["iteration"])
+        return int(json.loads((Path(run_dir) / name).read_text())["body"]["iteration"])
     except (OSError, ValueError, KeyError, TypeError):
         return 0
 
@@ -146,10 +147,12 @@ class Checkpoint:
             raise ConfigError(f"{self.path}: replaying its history does not reach its stored state (changed code?)")
 
 
-def load_checkpoint(run_dir: Path, config: Config, optimizer: str, n_active: int) -> Checkpoint | None:
-    """Returns the run directory's checkpoint, None if it has none yet; raises ConfigError
-    (one line) if it is unreadable, corrupted, or of another config or optimizer."""
-    path = Path(run_dir) / CHECKPOINT
+def load_checkpoint(
+    run_dir: Path, config: Config, optimizer: str, n_active: int, name: str = CHECKPOINT
+) -> Checkpoint | None:
+    """Returns the run directory's checkpoint ``name``, None if it has none yet; raises
+    ConfigError (one line) if it is unreadable, corrupted, or of another config or optimizer."""
+    path = Path(run_dir) / name
     try:
         text = path.read_text()
     except FileNotFoundError:

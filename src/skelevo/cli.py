@@ -235,6 +235,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     from skelevo.results import TABLE_HEADER, machine_info, print_row, result_record, write_json
 
     config, out, resuming = _run_setup(args)
+    if config.stages:  # a staged task: skelevo.stages runs its stages in order
+        from skelevo.stages import check_stages, run_stages, staged_record
+
+        if args.backend != "threads":
+            raise ConfigError(f"--backend {args.backend}: a staged task runs on the threads backend")
+        check_stages(config)  # bad key poses fail here, before any file
+        _make_dir(out)
+        with rundir.interrupts_as_keyboard_interrupt():
+            print(f"skelevo: {config.evolution.population} skeletons, seed {config.seed}, "
+                  f"{len(config.stages)} stages, run directory {out}", flush=True)  # fmt: skip
+            try:
+                runs = run_stages(config, out, resuming)
+            except KeyboardInterrupt:
+                print(f"skelevo: interrupted; resume with: {rundir.resume_hint(out)}", file=sys.stderr)
+                return EXIT_INTERRUPTED
+        record = staged_record(config, runs, {"optimizer": config.evolution.optimizer})
+        write_json(out / "result.json", record)
+        done = ", ".join(f"{r.name} {'ok' if r.result.success else 'FAILED'} in {r.result.iterations}" for r in runs)
+        print(f"skelevo: {'every stage succeeded' if record['success'] else 'stage ' + record['failed_stage'] + ' failed'}"
+              f" ({done}; {record['evaluations']} evaluations, {record['timings']['wall_s']:.1f} s); "
+              f"wrote {out / 'result.json'}", flush=True)  # fmt: skip
+        _after_run(args, out, config)
+        return EXIT_OK if record["success"] else EXIT_NOT_ALL_STANDING
     started = time.perf_counter()
     with rundir.interrupts_as_keyboard_interrupt(), _evaluator(args, config) as evaluator:
         scene = evaluator.scene  # bad bones or poses fail above, before any file
@@ -298,8 +321,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         },
     )
     write_json(out / "result.json", record)
-    if not args.no_export:
-        _export_after_run(out)
     wall = record["timings"]["wall_s"]
     standing = int(result.history[-1].standing.sum())
     verdict = "every skeleton stands" if result.success else f"{standing} of {config.evolution.population} stand"
@@ -309,6 +330,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{wall:.1f} s; wrote {out / 'result.json'}",
         flush=True,
     )
+    _after_run(args, out, config)
+    return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
+
+
+def _after_run(args: argparse.Namespace, out: Path, config: Config) -> None:
+    """Writes the exports, the video and film strip, and the report of a finished run."""
+    if not args.no_export:
+        _export_after_run(out)
     if not args.no_render:
         from skelevo.render import FPS, WIDTH, NoOpenGL
 
@@ -319,7 +348,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         except Exception as exc:  # the run is written: a failed video must not cost it
             print(f"skelevo: warning: the video failed ({exc}); `skelevo render {out}` retries", file=sys.stderr)
     _report(out)
-    return EXIT_OK if result.success else EXIT_NOT_ALL_STANDING
 
 
 def _render(run_dir: Path, width: int, fps: float, threads: int | None) -> None:

@@ -42,7 +42,8 @@ def _first_difference(a: dict, b: dict, prefix: str = "") -> str:
 
 # What a run writes besides its defining files (config.toml, skeleton.toml, seated state).
 OUTPUTS = ("checkpoint.json", "result.json", "bone_screen.json", "run.mp4", "filmstrip.png", "fitness.png",
-           "report.html", "best.bvh", "best.glb", "population-*.glb")  # fmt: skip
+           "report.html", "best.bvh", "best.glb", "population-*.glb",
+           "stage-*.checkpoint.json", "stage-*-start.npy")  # fmt: skip
 
 
 def stored_config(run_dir: Path, threads: int | None = None) -> Config:

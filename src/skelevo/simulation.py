@@ -22,7 +22,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from skelevo.config import Config
+from skelevo.config import Config, PoseConfig
 from skelevo.impulses import ImpulsePlan, make_plan
 from skelevo.initial_pose import checked_pose, lying_to_seated, make_initial_pose
 from skelevo.model import BuiltModel, build_model, seat_under_hips
@@ -242,12 +242,12 @@ def _quiet_mujoco_log() -> None:
 class StageStart:
     """Where a stage after the first starts: the previous stage's settled end.
 
-    state: (nstate,) mjSTATE_FULLPHYSICS (its time is set to 0). ctrl: (nu,) the tone's
-    targets there (the previous stage's key pose), rad; the tone ramps from them.
+    state: (nstate,) mjSTATE_FULLPHYSICS (its time is set to 0). key_pose: the previous
+    stage's key pose, the tone's target there, from which this stage's tone ramps.
     """
 
     state: np.ndarray
-    ctrl: np.ndarray
+    key_pose: PoseConfig
 
 
 def make_scene(config: Config, start: StageStart | None = None) -> Scene:
@@ -266,10 +266,11 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
     if start is not None:
         standing = checked_pose(built, config.poses.standing, "poses.standing")[built.actuator_of_qpos]
         via = checked_pose(built, config.poses.via, "poses.via")[built.actuator_of_qpos]
+        ctrl = checked_pose(built, start.key_pose, "the previous stage's key_pose")[built.actuator_of_qpos]
         state = np.array(start.state, dtype=float)
         state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
         settling = np.empty((0, built.model.nq))
-        return Scene(built, plan, config, state, np.array(start.ctrl), standing, via, settling, chained=True)
+        return Scene(built, plan, config, state, ctrl, standing, via, settling, chained=True)
     initial = make_initial_pose(built, config)
     return Scene(
         built=built,

@@ -1,0 +1,240 @@
+"""Staged tasks: a start and an ordered list of stages, learned stage by stage.
+
+Each stage is a whole config (``config.stage_config``): its key pose is the tone's
+target, its burst(s) of impulses have their own genes, its goal is a region per named
+part and floor contacts (or the paper's B1-B3), held static for its ``hold_time``.
+Stage 1 starts from the task's start; stage k+1 from the settled end state of the best
+skeleton of stage k's last iteration, with the tone holding stage k's key pose. Each
+stage runs the configured optimizer until its goal is met (for the paper's: every
+skeleton of the population) or its iteration limit; the run fails at the first stage
+that does not succeed.
+
+Run directory: ``seated_state.npy`` is stage 1's start, ``stage-K-start.npy`` stage K's
+(K >= 2), ``stage-K.checkpoint.json`` the ask/tell history of stage K. A resumed run
+replays every stored stage without simulating (one simulation of each finished stage's
+best genome regenerates the next stage's start, checked against the stored one), so it
+ends with the same result as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from skelevo import rundir
+from skelevo.checkpoint import load_checkpoint, save_checkpoint
+from skelevo.config import Config, stage_config
+from skelevo.errors import ConfigError
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evolution import EvolutionResult, evolve, replay
+from skelevo.initial_pose import checked_pose
+from skelevo.model import build_model
+from skelevo.optimizers import make_optimizer
+from skelevo.results import TABLE_HEADER, iteration_record, machine_info, print_row, write_npy
+from skelevo.simulation import StageStart
+from skelevo.skeleton import load_skeleton
+
+
+def checkpoint_name(k: int) -> str:
+    """Returns the checkpoint file of stage k (0-based)."""
+    return f"stage-{k + 1}.checkpoint.json"
+
+
+def start_file(k: int) -> str:
+    """Returns the file holding the start state of stage k (0-based)."""
+    return "seated_state.npy" if k == 0 else f"stage-{k + 1}-start.npy"
+
+
+def stage_index(config: Config, key: str) -> int:
+    """Returns the 0-based index of a stage named by its name or 1-based number."""
+    names = [s.name for s in config.stages]
+    if key in names:
+        return names.index(key)
+    if key.isdigit() and 1 <= int(key) <= len(names):
+        return int(key) - 1
+    raise ConfigError(f"--stage {key}: the task's stages are 1..{len(names)} or {', '.join(names)}")
+
+
+def check_stages(config: Config) -> list[Config]:
+    """Returns every stage's config, its key pose checked against the skeleton (ConfigError
+    naming stages[k].key_pose), before anything is simulated or written."""
+    configs = [stage_config(config, k) for k in range(len(config.stages))]
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    for k, stage in enumerate(config.stages):
+        checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+        if configs[k].evolution.population != config.evolution.population:
+            raise ConfigError(f"stages[{k + 1}].evolution.population: every stage has the task's population")
+        if configs[k].forces.active_bones == "auto":
+            raise ConfigError(f'stages[{k + 1}].forces.active_bones: "auto" is not available for staged tasks')
+    return configs
+
+
+def next_start(evaluator: Evaluator, result: EvolutionResult, key_pose) -> StageStart:
+    """Returns where the next stage starts: the settled end of the best skeleton of this
+    stage's last iteration (simulated once more: the simulation is deterministic)."""
+    last = result.history[-1]
+    _, outcome = evaluate(evaluator.simulator, evaluator.goal, last.forces[last.best][None])
+    return StageStart(outcome.final_state[0].copy(), key_pose)
+
+
+def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
+    path = out / start_file(k)
+    if resuming and path.is_file():
+        try:
+            previous = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read ({exc}); cannot resume") from None
+        if previous.shape != state.shape or not np.array_equal(previous, state):
+            raise ConfigError(f"{path}: differs from the start this MuJoCo computes for stage {k + 1}; cannot resume")
+    write_npy(path, state)
+
+
+@dataclass
+class StageRun:
+    """One stage as run: its config, evolution result and time spent, s."""
+
+    name: str
+    config: Config
+    result: EvolutionResult
+    active_bones: list[int]
+    wall_s: float
+    simulated_steps: int
+
+
+def stage_header(k: int, n: int, name: str) -> str:
+    """Returns the line that opens a stage in the iteration table."""
+    return f"--- stage {k + 1} of {n}: {name} ---"
+
+
+def run_stages(config: Config, out: Path, resuming: bool, stream: TextIO = sys.stdout) -> list[StageRun]:
+    """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
+    up to the first that did not succeed. Prints the iteration table with a header line
+    per stage. KeyboardInterrupt passes through after the last checkpoint is written."""
+    configs = check_stages(config)
+    runs: list[StageRun] = []
+    start: StageStart | None = None
+    for k, stage_cfg in enumerate(configs):
+        started = time.perf_counter()
+        with Evaluator(stage_cfg, start=start) as evaluator:
+            scene = evaluator.scene
+            if k == 0:
+                rundir.start(out, config, scene.seated_state, resuming)
+            else:
+                _check_or_store(out, k, scene.seated_state, resuming)
+            optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
+            name = checkpoint_name(k)
+            checkpoint = load_checkpoint(out, stage_cfg, optimizer.name, scene.plan.size, name) if resuming else None
+            earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+
+            def timings() -> dict:
+                return {
+                    "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                    "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+                    "resumes": earlier["resumes"] + 1,
+                }
+
+            def on_iteration(row, so_far) -> None:
+                save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
+                print_row(row, stream)
+
+            print(stage_header(k, len(configs), config.stages[k].name), file=stream, flush=True)
+            so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
+            if checkpoint:
+                checkpoint.check_replay(optimizer, so_far)
+            print(TABLE_HEADER, file=stream, flush=True)
+            for row in so_far.history:
+                print_row(row, stream)
+            result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
+            if result.success and k + 1 < len(configs):
+                start = next_start(evaluator, result, config.stages[k].key_pose)
+            spent = timings()
+        runs.append(
+            StageRun(config.stages[k].name, stage_cfg, result, list(scene.plan.bones), spent["wall_s"], spent["simulated_steps"])
+        )
+        if not result.success:
+            break
+    return runs
+
+
+def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
+    """Returns result.json of a staged run: totals, the last stage run's best and history
+    (each row naming its stage) for the tools that read one history, and per stage its
+    name, success, iterations, evaluations, best genome, start state file and history."""
+    stages = []
+    for k, run in enumerate(runs):
+        result, last = run.result, run.result.history[-1]
+        stages.append(
+            {
+                "name": run.name,
+                "success": result.success,
+                "iterations": result.iterations,
+                "evaluations": result.evaluations,
+                "diverged_evaluations": result.diverged,
+                "wall_s": run.wall_s,
+                "simulated_steps": run.simulated_steps,
+                "active_bones": run.active_bones,
+                "start_state": start_file(k),
+                "best": {
+                    "index": last.best + 1,
+                    "forces_Ns": last.forces[last.best],
+                    "fitness": last.fitness[last.best],
+                    "standing": last.standing[last.best],
+                },
+                "standing_at_end": int(last.standing.sum()),
+                "history": [iteration_record(row) for row in result.history],
+            }
+        )
+    success = len(runs) == len(config.stages) and runs[-1].result.success
+    return {
+        "success": success,
+        "failed_stage": None if success else runs[-1].name,
+        "iterations": sum(s["iterations"] for s in stages),
+        "evaluations": sum(s["evaluations"] for s in stages),
+        "diverged_evaluations": sum(s["diverged_evaluations"] for s in stages),
+        "seed": config.seed,
+        "population_size": config.evolution.population,
+        "active_bones": stages[-1]["active_bones"],
+        "best": stages[-1]["best"],
+        "standing_at_end": stages[-1]["standing_at_end"],
+        "history": [{"stage": s["name"], **row} for s in stages for row in s["history"]],
+        "stages": stages,
+        "timings": {
+            "wall_s": sum(run.wall_s for run in runs),
+            "simulated_steps": sum(run.simulated_steps for run in runs),
+        },
+        "machine": machine_info(),
+        **extra,
+        "config": config.model_dump(),
+    }
+
+
+def chained_starts(config: Config, record: dict, run_dir: Path | None, threads: int | None = 1) -> list[StageStart | None]:
+    """Returns the start of every stage a finished run reached (None: stage 1, the task's
+    start), regenerated by simulating each stage's best genome from its own start, and
+    checked against the run directory's stored start files (ConfigError if one differs)."""
+    starts: list[StageStart | None] = [None]
+    for k, stage in enumerate(record["stages"][:-1]):
+        if not stage["success"]:
+            break
+        with Evaluator(stage_config(config, k), threads=threads, start=starts[-1]) as evaluator:
+            forces = np.array(stage["best"]["forces_Ns"], dtype=float)
+            if forces.shape != (evaluator.scene.plan.size,):
+                raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
+            _, outcome = evaluate(evaluator.simulator, evaluator.goal, forces[None])
+        start = StageStart(outcome.final_state[0].copy(), config.stages[k].key_pose)
+        start.state[0] = 0.0
+        if run_dir is not None:
+            path = Path(run_dir) / start_file(k + 1)
+            try:
+                stored = np.load(path, allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{run_dir}: cannot read {start_file(k + 1)} ({exc})") from None
+            if stored.shape != start.state.shape or not np.array_equal(stored, start.state):
+                raise ConfigError(f"{path}: differs from the start this MuJoCo regenerates for stage {k + 2}")
+        starts.append(start)
+    return starts
