@@ -106,6 +106,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--threads", type=_threads)
     ev.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     ev.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
+    ev.add_argument("--stage", help="of a staged task: the stage's name or 1-based number (default: the first)")
+    ev.add_argument("--from", dest="from_dir", metavar="RUN_DIR", help="with --stage K > 1: start from this run's stage K start")
 
     rp = sub.add_parser("replay", help="re-simulate one skeleton of a run and save its motion")
     rp.add_argument("run_dir")
@@ -397,9 +399,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     config = _config(args)
     out = Path(args.out)
     check_writable_file(out)
-    with _evaluator(args, config) as evaluator:
+    if config.stages:  # one stage's difficulty, from its start
+        from skelevo.stages import stage_evaluator, stage_index
+
+        k = stage_index(config, args.stage or "1")
+        if args.from_dir is not None and not Path(args.from_dir, "config.toml").is_file():
+            raise ConfigError(f"--from {args.from_dir}: not a run directory (no config.toml)")
+        evaluator = stage_evaluator(config, k, Path(args.from_dir) if args.from_dir else None)
+    elif args.stage is not None or args.from_dir is not None:
+        raise ConfigError(f"--stage: task {config.task!r} has no stages")
+    else:
+        evaluator = _evaluator(args, config)
+    with evaluator:
         report = difficulty_samples(evaluator, args.random, np.random.default_rng(args.seed))
-    summary = report["summary"] | {"seed": args.seed}
+    summary = report["summary"] | {"seed": args.seed} | ({"stage": config.stages[k].name} if config.stages else {})
     write_json(out, {**report, "summary": summary, "config": config.model_dump()})
     lo, hi = summary["random_standing_rate_95ci"]
     zero = "stands" if summary["zero_stands"] else "does not stand"

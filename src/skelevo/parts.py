@@ -105,9 +105,12 @@ class PartReader:
         return (data.xpos if part.points == "joints" else data.xipos)[ids].copy()
 
     def floor_gaps(self, name: str) -> np.ndarray:
-        """Returns the height of each bone of a part above the floor (its lowest geometry
-        point; negative when pressed into it), (bones,) m."""
+        """Returns how high each bone of a part is above the floor, (bones,) m (negative:
+        pressed into it). A foot part's bone: its highest sole corner of the part (a foot
+        is down when flat); any other bone: the lowest point of its geometry."""
         model, data = self.built.model, self._data
+        if self.parts[name].points == "soles":
+            return self.points(name)[:, 2].reshape(len(self.parts[name].bones), -1).max(axis=1)
         return np.array(
             [min(lowest_point(model, data, g) for g in self._geoms[bone]) for bone in self.parts[name].bones]
         )

@@ -36,7 +36,7 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, replay_run
+from skelevo.replay import RunMotions, load_result, replay_run
 from skelevo.results import write_atomic
 from skelevo.simulation import Scene
 
@@ -231,9 +231,9 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
-    """Returns the picture with the iteration, how many stand, a legend of the colours and
-    each skeleton's number under it."""
+def annotate(picture: np.ndarray, row: dict, iterations: int, stage: str | None = None) -> np.ndarray:
+    """Returns the picture with the iteration (and the stage's name, in a staged run), how
+    many stand, a legend of the colours and each skeleton's number under it."""
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(picture)
@@ -244,7 +244,8 @@ def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
     font = _font(size)
     margin = size // 2
     standing = sum(bool(s) for s in row["standing"])
-    draw.text((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", fill=(20, 20, 20), font=font)
+    label = f"iteration {row['iteration']} of {iterations}" if stage is None else f"{stage}: {row['iteration']} of {iterations}"
+    draw.text((margin, margin // 2), label, fill=(20, 20, 20), font=font)
     draw.text((width // 3, margin // 2), f"standing {standing}/{n}", fill=(20, 20, 20), font=font)
     x = width - margin
     for text, rgba in reversed([("best", RED), ("cloned + mutated", GREEN), ("elite", BLUE)]):
@@ -279,42 +280,48 @@ def render_run(
     probe_gl()
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    run = replay_run(run_dir, fps, threads=threads)
-    population = run.motion_of.shape[1]
-    plan = [max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of]
+    stages = load_result(run_dir).get("stages") or []
+    # A staged run: each stage's iterations in turn, each stage with its own scene and goal.
+    runs = [replay_run(run_dir, fps, threads=threads, stage=k) for k in range(len(stages))] or [
+        replay_run(run_dir, fps, threads=threads)
+    ]
+    names = [s["name"] for s in stages] or [None]
+    population = runs[0].motion_of.shape[1]
+    plans = [[max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of] for run in runs]
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
     out, tmp = run_dir / "run.mp4", run_dir / f".run.mp4.{secrets.token_hex(4)}.tmp"
     rows = []
-    with RowRenderer(run.scene, run.goal, population, width) as renderer:
-        size = (renderer.width, renderer.height)
-        bar = Progress(sum(plan), f"skelevo: rendering {out}", progress)
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp),
-            size,
-            fps=fps,
-            codec="libx264",
-            quality=5,
-            macro_block_size=2,
-            ffmpeg_log_level="error",
-            output_params=["-preset", "faster", "-movflags", "+faststart", "-f", "mp4"],
-        )
-        try:
-            writer.send(None)
-            for i, row in enumerate(run.history):
-                last = None
-                for picture in _iteration_pictures(renderer, run, i, plan[i]):
-                    last = annotate(picture, row, len(run.history)) if picture is not None else last
-                    writer.send(last.tobytes())
-                    bar.advance()
-                rows.append(last)
-            writer.close()
-            os.replace(tmp, out)
-        except BaseException:
-            writer.close()
-            tmp.unlink(missing_ok=True)
-            raise
+    size = frame_size(width, population)
+    bar = Progress(sum(map(sum, plans)), f"skelevo: rendering {out}", progress)
+    writer = imageio_ffmpeg.write_frames(
+        str(tmp),
+        size,
+        fps=fps,
+        codec="libx264",
+        quality=5,
+        macro_block_size=2,
+        ffmpeg_log_level="error",
+        output_params=["-preset", "faster", "-movflags", "+faststart", "-f", "mp4"],
+    )
+    try:
+        writer.send(None)
+        for run, plan, name in zip(runs, plans, names, strict=True):
+            with RowRenderer(run.scene, run.goal, population, width) as renderer:
+                for i, row in enumerate(run.history):
+                    last = None
+                    for picture in _iteration_pictures(renderer, run, i, plan[i]):
+                        last = annotate(picture, row, len(run.history), name) if picture is not None else last
+                        writer.send(last.tobytes())
+                        bar.advance()
+                    rows.append(last)
+        writer.close()
+        os.replace(tmp, out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
     write_atomic(run_dir / "filmstrip.png", _png(np.vstack(rows)))
-    return Rendered(plan, size[0], size[1], fps, time.perf_counter() - started)
+    return Rendered([f for plan in plans for f in plan], size[0], size[1], fps, time.perf_counter() - started)
 
 
 def _iteration_pictures(renderer: RowRenderer, run: RunMotions, i: int, frames: int):

@@ -59,10 +59,12 @@ def run_config(run_dir: Path) -> Config:
     return config
 
 
-def open_run(run_dir: Path, threads: int | None = 1) -> tuple[dict, Evaluator]:
+def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -> tuple[dict, Evaluator]:
     """Returns result.json of a finished run and an evaluator of its config and skeleton
     (threads: None for the config's), checked to start from the run's stored seated
-    state. The caller closes the evaluator."""
+    state. For a staged run, the evaluator is stage ``stage``'s (0-based; default the last
+    stage run), checked to start from the stored start of that stage, and the result's
+    ``history`` is that stage's. The caller closes the evaluator."""
     run_dir = Path(run_dir)
     result = load_result(run_dir)
     config = run_config(run_dir)
@@ -70,11 +72,26 @@ def open_run(run_dir: Path, threads: int | None = 1) -> tuple[dict, Evaluator]:
         stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
-    evaluator = Evaluator(config, threads=threads)
-    seated = evaluator.scene.seated_state
-    if stored.shape != seated.shape or not np.array_equal(stored, seated):
-        evaluator.close()
-        raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
+    start = None
+    if config.stages:
+        from skelevo.config import stage_config
+        from skelevo.stages import chained_starts
+
+        reached = len(result["stages"])
+        k = reached - 1 if stage is None else stage
+        if not 0 <= k < reached:
+            raise ConfigError(f"--stage {k + 1}: the run reached stages 1..{reached}")
+        start = chained_starts(config, {"stages": result["stages"][: k + 1]}, run_dir, threads)[k]
+        result = {**result, "history": result["stages"][k]["history"]}
+        config = stage_config(config, k)
+    elif stage is not None:
+        raise ConfigError(f"{run_dir}: not a staged run (no stages)")
+    evaluator = Evaluator(config, threads=threads, start=start)
+    if start is None:
+        seated = evaluator.scene.seated_state
+        if stored.shape != seated.shape or not np.array_equal(stored, seated):
+            evaluator.close()
+            raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
     return result, evaluator
 
 
@@ -95,20 +112,25 @@ class Replayed:
     goal: Goal
 
 
-def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None) -> Replayed:
+def replay_skeletons(
+    run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None, stage: int | None = None
+) -> Replayed:
     """Returns the motions of some skeletons (1-based; None: the best) at an iteration
-    (1-based; default the last) of a finished run, simulated in one batch."""
+    (1-based; default the last) of a finished run (of a staged run: of stage ``stage``,
+    0-based, default the last run), simulated in one batch."""
     run_dir = Path(run_dir)
-    history = load_result(run_dir)["history"]
+    result, evaluator = open_run(run_dir, stage=stage)
+    history = result["history"]
     iteration = len(history) if iteration is None else iteration
     if not 1 <= iteration <= len(history):
+        evaluator.close()
         raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
     row = history[iteration - 1]
     indices = [row["best"] if skeleton is None else skeleton for skeleton in skeletons]
     for index in indices:
         if not 1 <= index <= len(row["skeletons"]):
+            evaluator.close()
             raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
-    _, evaluator = open_run(run_dir)
     with evaluator:
         scene = evaluator.scene
         forces = np.array([_run_forces(run_dir, row["skeletons"][i - 1], scene.plan.size) for i in indices])
@@ -130,8 +152,27 @@ def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: 
 
 def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
     """Returns the motion of one skeleton (1-based; default the best) at an iteration
-    (1-based; default the last) of a finished run."""
+    (1-based; default the last) of a finished run. Of a staged run with neither given:
+    the whole motion, every stage's best in sequence (``staged_motion``)."""
+    if skeleton is None and iteration is None and load_result(run_dir).get("stages"):
+        return staged_motion(run_dir)
     return replay_skeletons(run_dir, [skeleton], iteration).motions[0]
+
+
+def staged_motion(run_dir: Path) -> Motion:
+    """Returns the whole motion of a staged run: the best skeleton of each stage's last
+    iteration, from that stage's start until it settled, stage after stage (each stage
+    starts where the one before ended), (frames x nq) at the physics timestep."""
+    stages = load_result(run_dir)["stages"]
+    motions = [replay_skeletons(run_dir, [None], None, stage=k).motions[0] for k in range(len(stages))]
+    return Motion(
+        qpos=np.vstack([m.qpos for m in motions]),
+        rise_start=motions[0].rise_start,
+        timestep=motions[0].timestep,
+        forces=np.concatenate([m.forces for m in motions]),
+        fitness=motions[-1].fitness,
+        standing=motions[-1].standing,
+    )
 
 
 def frames_at(motion: Motion, fps: float) -> np.ndarray:
@@ -161,11 +202,14 @@ class RunMotions:
     motion_of: np.ndarray
 
 
-def replay_run(run_dir: Path, fps: float, threads: int | None = None, batch: int = 16) -> RunMotions:
-    """Returns the motions of a whole run, simulating each distinct genome once (elites
-    repeat across iterations); checks that each replay has the fitness the run recorded."""
+def replay_run(
+    run_dir: Path, fps: float, threads: int | None = None, batch: int = 16, stage: int | None = None
+) -> RunMotions:
+    """Returns the motions of a whole run (of a staged run: of one stage, 0-based, default
+    the last run), simulating each distinct genome once (elites repeat across iterations);
+    checks that each replay has the fitness the run recorded."""
     run_dir = Path(run_dir)
-    result, evaluator = open_run(run_dir, threads)
+    result, evaluator = open_run(run_dir, threads, stage)
     with evaluator:
         scene = evaluator.scene
         distinct: dict[bytes, int] = {}

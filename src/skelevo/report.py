@@ -34,7 +34,7 @@ def fitness_plot(history: list[dict]) -> bytes:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    iterations = [row["iteration"] for row in history]
+    iterations = list(range(1, len(history) + 1))  # a staged run's rows follow each other, stage by stage
     fitness = [_psi_values(row["fitness"]) for row in history]
     best = [f.min() for f in fitness]
     median = [float(np.median(f)) for f in fitness]
@@ -92,7 +92,7 @@ def report_html(run_dir: Path) -> str:
     rows = "\n".join(
         "<tr><td>{}</td><td class=best>{}</td><td class=cloned>{}</td><td class=elite>{}</td>"
         "<td>{}</td><td>{}/{}</td></tr>".format(
-            row["iteration"],
+            f"{row['stage']} {row['iteration']}" if "stage" in row else row["iteration"],
             row["best"],
             _indices(row["cloned"]),
             _indices(row["elite"]),

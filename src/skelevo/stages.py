@@ -238,3 +238,26 @@ def chained_starts(config: Config, record: dict, run_dir: Path | None, threads: 
                 raise ConfigError(f"{path}: differs from the start this MuJoCo regenerates for stage {k + 2}")
         starts.append(start)
     return starts
+
+
+def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, threads: int | None = None) -> Evaluator:
+    """Returns the evaluator of stage k (0-based) of a staged config, to measure its
+    difficulty. Stage 1 starts from the task's start; a later stage from the start stored
+    in a run directory of this task (``from_dir``: its ``stage-K-start.npy``) or, without
+    one, from chaining the zero vector through the stages before it (each stage's zero
+    vector's end is the next one's start)."""
+    check_stages(config)
+    start: StageStart | None = None
+    if k > 0 and from_dir is not None:
+        path = Path(from_dir) / start_file(k)
+        try:
+            state = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--from {from_dir}: cannot read {start_file(k)} (did the run reach stage {k + 1}?)") from None
+        start = StageStart(state, config.stages[k - 1].key_pose)
+    else:
+        for j in range(k):
+            with Evaluator(stage_config(config, j), threads=threads, start=start) as evaluator:
+                _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.zeros((1, evaluator.scene.plan.size)))
+            start = StageStart(outcome.final_state[0].copy(), config.stages[j].key_pose)
+    return Evaluator(stage_config(config, k), threads=threads, start=start)

@@ -60,6 +60,10 @@ def load_task(name_or_path: str) -> tuple[dict, str, str]:
     unknown = sorted(set(data) - TASK_KEYS)
     if unknown:
         raise ConfigError(f"{source}: unknown key {unknown[0]!r}; a task sets {', '.join(sorted(TASK_KEYS))}")
+    if "stages" in data and (not isinstance(data["stages"], list) or not data["stages"]):
+        line = next((n for n, t in enumerate(text.splitlines(), 1) if t.split("=")[0].strip() == "stages"), None)
+        where = f"stages (line {line})" if line else "stages"
+        raise ConfigError(f"{source}: {where}: a task needs at least one [[stages]] table (or no stages key)")
     sections = data.get("skeleton", {})
     if not isinstance(sections, dict) or not all(isinstance(v, dict) for v in sections.values()):
         raise ConfigError(f"{source}: skeleton must be a table of [skeleton.NAME] sections")

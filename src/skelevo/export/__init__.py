@@ -17,7 +17,7 @@ from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
 from skelevo.export.gltf import Actor, glb_bytes
 from skelevo.export.pose_track import PoseTrack, pose_track
-from skelevo.replay import frames_at, load_result, replay_skeletons
+from skelevo.replay import frames_at, load_result, replay_skeletons, staged_motion
 from skelevo.results import write_atomic
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
@@ -51,7 +51,16 @@ def export_motion(
     """Writes <name>.bvh and <name>.glb of one skeleton's motion into run_dir."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    [(track, motion)], bones = motion_tracks(run_dir, [skeleton], iteration, fps)
+    if load_result(run_dir).get("stages"):  # a staged run: the stages' best motions in sequence
+        if skeleton is not None or iteration is not None:
+            raise ConfigError("a staged run exports the best of each stage in sequence; leave out --skeleton and --iteration")
+        if fps not in FRAME_RATES:
+            raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
+        motion = staged_motion(run_dir)
+        built = replay_skeletons(run_dir, [None], None, stage=0).scene.built
+        track, bones = pose_track(built, frames_at(motion, fps), fps), built.skeleton
+    else:
+        [(track, motion)], bones = motion_tracks(run_dir, [skeleton], iteration, fps)
     files = {
         run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
         run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),
