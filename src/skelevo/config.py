@@ -439,7 +439,7 @@ class Config(_Section):
         names = [stage.name for stage in v]
         for k, name in enumerate(names):
             if name in names[:k]:
-                raise ValueError(f"stage name {name!r} is used twice")
+                raise ValueError(f"stage name {name!r} is used twice (found at stages[{names.index(name) + 1}] and [{k + 1}])")
         return v
 
     @model_validator(mode="after")
@@ -544,7 +544,7 @@ def _describe(error: dict, text: str, prefix: tuple = ()) -> str:
         full = full[1:]  # never: stages is a list
     loc = tuple(p for p in full if not isinstance(p, int))
     key = _key_text(prefix + full) or "(top level)"
-    where = key + _line_of(text, prefix + full)
+    where = key + ("" if error["type"] == "missing" else _line_of(text, prefix + full))
     if error["type"] == "extra_forbidden":
         owner, last = _locate(Config, loc)
         if prefix == () and loc[:1] == ("stages",):
@@ -599,8 +599,8 @@ def _check_stages(config: Config, source: str, text: str) -> None:
             loc = tuple(error["loc"])
             if loc[:2] == ("fitness", "goal"):
                 error = {**error, "loc": ("goal", *loc[2:])}
-            elif loc[:2] == ("physics", "static_time") and "static_time" not in stage.physics:
-                error = {**error, "loc": ("hold_time",)}
+            elif not loc and error["msg"].startswith("Value error, physics.static_time:") and "static_time" not in stage.physics:
+                error = {**error, "msg": error["msg"].replace("physics.static_time:", "hold_time:", 1)}
             raise ConfigError(f"{source}: {_describe(error, text, ('stages', k))}") from None
 
 

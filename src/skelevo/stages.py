@@ -175,8 +175,6 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
                 "iterations": result.iterations,
                 "evaluations": result.evaluations,
                 "diverged_evaluations": result.diverged,
-                "wall_s": run.wall_s,
-                "simulated_steps": run.simulated_steps,
                 "active_bones": run.active_bones,
                 "start_state": start_file(k),
                 "best": {
@@ -203,9 +201,10 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
         "standing_at_end": stages[-1]["standing_at_end"],
         "history": [{"stage": s["name"], **row} for s in stages for row in s["history"]],
         "stages": stages,
-        "timings": {
+        "timings": {  # what may differ between an uninterrupted and a resumed run
             "wall_s": sum(run.wall_s for run in runs),
             "simulated_steps": sum(run.simulated_steps for run in runs),
+            "stages": [{"name": r.name, "wall_s": r.wall_s, "simulated_steps": r.simulated_steps} for r in runs],
         },
         "machine": machine_info(),
         **extra,

@@ -1,0 +1,163 @@
+"""Staged tasks: a start and stages learned one after the other, each stage starting
+where the best of the one before came to rest; resumable, replayable, checked.
+
+The runs use the shipped `supine` task (sit, crouch, stand) with a small population and
+few iterations: stage 1 (lying -> sit) is learned, the run ends in stage 2.
+"""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from skelevo.cli import main
+from skelevo.config import load_config, stage_config, with_overrides
+from skelevo.errors import ConfigError
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.parts import resolve_parts
+from skelevo.replay import open_run
+from skelevo.skeleton import load_skeleton, skeleton_text
+from skelevo.stages import checkpoint_name
+
+QUICK_SUPINE = """\
+task = "supine"
+seed = 0
+threads = 1
+[evolution]
+population = 6
+max_iterations = 4
+"""
+AFTER_RUN_OFF = ["--no-render", "--no-export"]
+
+
+def _result(run_dir):
+    """Returns result.json without what may differ between runs: timings, machine, threads."""
+    record = json.loads((run_dir / "result.json").read_text())
+    record.pop("timings")
+    record.pop("machine")
+    record["config"].pop("threads")
+    return record
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """The quick staged config and its uninterrupted run: (config path, run directory)."""
+    folder = tmp_path_factory.mktemp("staged")
+    config = folder / "quick.toml"
+    config.write_text(QUICK_SUPINE)
+    main(["run", "--config", str(config), "--out", str(folder / "reference"), *AFTER_RUN_OFF])
+    return config, folder / "reference"
+
+
+def test_the_supine_task_is_three_stages_each_a_whole_config():
+    config = load_config(task="supine")
+    assert [s.name for s in config.stages] == ["sit", "crouch", "stand"]
+    sit, crouch, stand = (stage_config(config, k) for k in range(3))
+    assert sit.physics.static_time == 1.0 and sit.forces.propagation == "bone"
+    assert crouch.forces.tau == 1.5 and crouch.fitness.goal.contacts == ["feet", "hands"]
+    assert stand.fitness.goal is None and stand.physics.static_time == 5.0  # the paper's B1-B3, 5 s
+    assert stand.forces.propagation == "descendants"  # what a stage does not set is the task's
+
+
+def test_what_the_user_sets_applies_to_every_stage_over_what_a_stage_sets():
+    config = with_overrides(load_config(task="supine"), {"forces": {"tau": 0.2}}, "command line")
+    assert [stage_config(config, k).forces.tau for k in range(3)] == [0.2, 0.2, 0.2]
+
+
+def test_a_task_without_stages_reads_and_dumps_as_before():
+    config = load_config()
+    assert config.stages == [] and "stages" not in config.model_dump() and "start" not in config.model_dump()
+
+
+def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_hands(tmp_path):
+    skeleton = load_skeleton("adult-male-neck")
+    parts = resolve_parts(skeleton)
+    assert parts["knees"].bones == ("L-LowerLeg", "R-LowerLeg")  # the knee ends of the thighs
+    assert parts["elbows"].bones == ("L-LowerArm", "R-LowerArm")
+    assert parts["trunk"].bones == ("Spine1", "Spine2", "Spine3")  # not the Neck
+    text = tmp_path / "old.skeleton.toml"
+    text.write_text(skeleton_text("adult-male").replace('hands = ["L-Hand", "R-Hand"]\n', ""))
+    assert load_skeleton(str(text)).hands == ("L-Hand", "R-Hand")
+
+
+@pytest.mark.parametrize(
+    "task, expected",
+    [
+        ('stages = []\n', "stages (line 1): a task needs at least one [[stages]] table"),
+        ('[[stages]]\nname = "sit"\n[stages.goal]\ncontacts = ["wings"]\n', "stages[1].goal.contacts.0 (line 4)"),
+        ('[[stages]]\nname = "up"\n[stages.goal]\nhead = { z = [1.1, 1.3] }\n', "above what any body reaches"),
+        ('[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n', "stages[1].key_pose.joints: unknown joint"),
+    ],
+    ids=["empty-stages", "unknown-contact-part", "head-above-stature", "unknown-key-pose-joint"],
+)
+def test_a_bad_task_file_is_one_line_naming_file_and_key_exit_two(task, expected, tmp_path, capfd):
+    path = tmp_path / "bad.task.toml"
+    path.write_text(task)
+    status = main(["run", "--task", str(path), "--out", str(tmp_path / "run"), *AFTER_RUN_OFF])
+    err = capfd.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and expected in err, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_papers_operators_seat_the_lying_skeletons_in_a_few_iterations(quick):
+    sit = _result(quick[1])["stages"][0]
+    assert sit["name"] == "sit" and sit["success"] and sit["iterations"] <= 4
+    assert all(sit["history"][-1]["standing"])  # every skeleton reached the sit's goal
+
+
+def test_a_stage_starts_where_the_best_of_the_stage_before_came_to_rest(quick):
+    config_path, run_dir = quick
+    record = _result(run_dir)
+    config = with_overrides(load_config(config_path), {}, "test")
+    best = np.array(record["stages"][0]["best"]["forces_Ns"])
+    with Evaluator(stage_config(config, 0), threads=1) as sit:
+        fitness, outcome = evaluate(sit.simulator, sit.goal, best[None])
+    assert fitness.psi[0] == 0 and outcome.settled[0]
+    end = outcome.final_state[0].copy()
+    end[0] = 0.0  # the next stage's clock starts at 0
+    assert np.array_equal(np.load(run_dir / "stage-2-start.npy"), end)
+
+
+def test_replay_of_a_staged_run_regenerates_and_checks_its_stored_stage_starts(quick, tmp_path):
+    run_dir = quick[1]
+    result, evaluator = open_run(run_dir, stage=1)
+    with evaluator:
+        assert np.array_equal(evaluator.scene.seated_state, np.load(run_dir / "stage-2-start.npy"))
+    assert result["history"] == _result(run_dir)["stages"][1]["history"]
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    for f in run_dir.iterdir():
+        (damaged / f.name).write_bytes(f.read_bytes())
+    start = np.load(damaged / "stage-2-start.npy")
+    start[3] += 1e-9
+    np.save(damaged / "stage-2-start.npy", start)
+    with pytest.raises(ConfigError, match="stage-2-start.npy: differs"):
+        open_run(damaged, stage=1)
+
+
+def test_a_staged_run_killed_in_stage_2_resumes_to_the_uninterrupted_result(quick, tmp_path):
+    config, reference = quick
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "skelevo.cli", "run", "--config", str(config), "--out", str(out), *AFTER_RUN_OFF]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not (out / checkpoint_name(1)).exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed in stage 2"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "result.json").exists()
+    main(["run", "--resume", str(out), *AFTER_RUN_OFF])
+    assert _result(out) == _result(reference)
+
+
+def test_evaluate_measures_one_stage_from_its_start(quick, tmp_path, capsys):
+    out = tmp_path / "crouch.json"
+    assert main(["evaluate", "--task", "supine", "--stage", "crouch", "--from", str(quick[1]),
+                 "--random", "3", "--threads", "1", "--out", str(out)]) == 0  # fmt: skip
+    report = json.loads(out.read_text())
+    assert report["summary"]["stage"] == "crouch" and not report["summary"]["zero_stands"]
