@@ -163,7 +163,10 @@ def test_no_task_relaxes_the_plausibility_limits_no_throw_and_no_hop(task):
 
 
 def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
-    config = load_config(task="supine")
+    from skelevo.config import with_overrides
+
+    two_bursts = {"forces": {"extra_bursts": [1.5], "burst_scales": [1.35, 1.0]}}
+    config = with_overrides(load_config(), two_bursts, "test")
     plan = make_plan(load_skeleton(), config.forces, config.physics.timestep)
     n_active = len(config.forces.active_bones)
     assert plan.size == 2 * n_active and plan.steps.shape == (2, config.forces.chi)

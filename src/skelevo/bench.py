@@ -61,6 +61,8 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
     backend can ship it to workers."""
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
+    if config.stages:
+        return _reproduce_staged(config, threads, started)
     with Evaluator(config, threads=threads) as evaluator:
         result = evolve(evaluator, make_optimizer(evaluator.plan, config.evolution, np.random.default_rng(seed)))
         steps = evaluator.simulator.steps_simulated
@@ -76,6 +78,32 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
         "wall_s": wall,
         "simulated_steps": steps,
         "simulated_skeleton_s_per_wall_s": steps * timestep / wall,
+    }
+
+
+def _reproduce_staged(config: Config, threads: int, started: float) -> dict:
+    """reproduce_one of a staged task: totals over the stages, and per stage its success,
+    iterations, evaluations and wall time."""
+    from skelevo.stages import run_stages
+
+    runs = run_stages(config, None, stream=None, threads=threads)
+    wall = time.perf_counter() - started
+    steps = sum(r.simulated_steps for r in runs)
+    return {
+        "seed": config.seed,
+        "success": len(runs) == len(config.stages) and runs[-1].result.success,
+        "iterations": sum(r.result.iterations for r in runs),
+        "evaluations": sum(r.result.evaluations for r in runs),
+        "first_iteration_standing": int(runs[0].result.history[0].standing.sum()),
+        "standing_at_end": int(runs[-1].result.history[-1].standing.sum()),
+        "wall_s": wall,
+        "simulated_steps": steps,
+        "simulated_skeleton_s_per_wall_s": steps * config.physics.timestep / wall,
+        "stages": [
+            {"name": r.name, "success": r.result.success, "iterations": r.result.iterations,
+             "evaluations": r.result.evaluations, "wall_s": r.wall_s}  # fmt: skip
+            for r in runs
+        ],
     }
 
 

@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from skelevo.config import Config
+from skelevo.config import Config, stage_config
 from skelevo.fitness import Fitness, Goal, StageGoal, make_goal, score
 from skelevo.impulses import ImpulsePlan
 from skelevo.simulation import Outcome, Scene, Simulator, StageStart, make_scene
@@ -64,7 +64,10 @@ class Evaluator:
     """Evaluates genomes for one experiment with a persistent native thread pool."""
 
     def __init__(self, config: Config, threads: int | None = None, start: StageStart | None = None):
-        """start: a chained stage's start (skelevo.stages); None: the config's start pose."""
+        """start: a chained stage's start (skelevo.stages); None: the config's start pose.
+        Of a staged config, the evaluator is its first stage's (skelevo.stages runs the rest)."""
+        if config.stages:
+            config = stage_config(config, 0)
         self.scene: Scene = make_scene(config, start)
         self.goal: Goal | StageGoal = make_goal(self.scene)
         self.simulator = Simulator(self.scene, threads=config.threads if threads is None else threads)

@@ -18,6 +18,7 @@ ends with the same result as an uninterrupted run.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -111,20 +112,25 @@ def stage_header(k: int, n: int, name: str) -> str:
     return f"--- stage {k + 1} of {n}: {name} ---"
 
 
-def run_stages(config: Config, out: Path, resuming: bool, stream: TextIO = sys.stdout) -> list[StageRun]:
+def run_stages(
+    config: Config, out: Path | None, resuming: bool = False, stream: TextIO | None = sys.stdout, threads: int | None = None
+) -> list[StageRun]:
     """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
     up to the first that did not succeed. Prints the iteration table with a header line
-    per stage. KeyboardInterrupt passes through after the last checkpoint is written."""
+    per stage to ``stream`` (None: nothing). KeyboardInterrupt passes through after the
+    last checkpoint is written. out None: nothing is written (a benchmark's run)."""
+    if stream is None:
+        stream = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the run's printing
     configs = check_stages(config)
     runs: list[StageRun] = []
     start: StageStart | None = None
     for k, stage_cfg in enumerate(configs):
         started = time.perf_counter()
-        with Evaluator(stage_cfg, start=start) as evaluator:
+        with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
             scene = evaluator.scene
-            if k == 0:
+            if out is not None and k == 0:
                 rundir.start(out, config, scene.seated_state, resuming)
-            else:
+            elif out is not None:
                 _check_or_store(out, k, scene.seated_state, resuming)
             optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
             name = checkpoint_name(k)
@@ -139,7 +145,8 @@ def run_stages(config: Config, out: Path, resuming: bool, stream: TextIO = sys.s
                 }
 
             def on_iteration(row, so_far) -> None:
-                save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
+                if out is not None:
+                    save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
                 print_row(row, stream)
 
             print(stage_header(k, len(configs), config.stages[k].name), file=stream, flush=True)

@@ -82,7 +82,8 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     along X, all in one animation."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    history = load_result(run_dir)["history"]
+    result = load_result(run_dir)
+    history = result["stages"][-1]["history"] if result.get("stages") else result["history"]  # a staged run: its last stage
     iteration = len(history) if iteration is None else iteration
     n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
     tracks, bones = motion_tracks(run_dir, list(range(1, n + 1)), iteration, fps)
