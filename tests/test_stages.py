@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from skelevo.cli import main
 from skelevo.config import load_config, stage_config, with_overrides
@@ -161,3 +162,34 @@ def test_evaluate_measures_one_stage_from_its_start(quick, tmp_path, capsys):
                  "--random", "3", "--threads", "1", "--out", str(out)]) == 0  # fmt: skip
     report = json.loads(out.read_text())
     assert report["summary"]["stage"] == "crouch" and not report["summary"]["zero_stands"]
+
+
+def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tmp_path):
+    from conftest import require_tool
+
+    from skelevo.export import export_motion
+    from skelevo.render import NoOpenGL, probe_gl, render_run
+    from skelevo.replay import replay, replay_skeletons
+
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for f in quick[1].iterdir():
+        (copy / f.name).write_bytes(f.read_bytes())
+    motion = replay(copy)  # the stages' best motions in sequence
+    stages = [replay_skeletons(copy, [None], stage=k).motions[0] for k in range(2)]
+    assert np.array_equal(motion.qpos, np.vstack([m.qpos for m in stages]))
+    # stage 2 begins one physics step after where stage 1's best came to rest
+    nq = stages[0].qpos.shape[1]
+    step = np.abs(stages[1].qpos[0] - np.load(copy / "stage-2-start.npy")[1 : 1 + nq]).max()
+    assert step < 0.01
+    done = export_motion(copy)
+    assert done.frames == len(np.arange(0, (len(motion.qpos) - 1) * motion.timestep + 1e-9, 1 / 30))
+    try:
+        probe_gl()
+    except NoOpenGL:
+        require_tool("OpenGL", False, "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+    rendered = render_run(copy, width=96, fps=4.0, hold=0.25, threads=1)
+    iterations = sum(s["iterations"] for s in _result(copy)["stages"])
+    assert len(rendered.frames_per_iteration) == iterations
+    strip = np.asarray(Image.open(copy / "filmstrip.png"))
+    assert strip.shape[0] == iterations * rendered.height

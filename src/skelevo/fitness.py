@@ -89,10 +89,10 @@ class StageGoal:
 
     @property
     def boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Returns the regions to draw, (lower, upper) m, unbounded sides cut at 1 m
-        around the origin and at 0-2.2 m height."""
-        near = np.array([self.origin[0] - 1.0, self.origin[1] - 1.0, 0.0])
-        far = np.array([self.origin[0] + 1.0, self.origin[1] + 1.0, 2.2])
+        """Returns the regions to draw, (lower, upper) m, unbounded sides cut at 0.3 m
+        around the origin (within a skeleton's place in a row) and at 0-2.2 m height."""
+        near = np.array([self.origin[0] - 0.3, self.origin[1] - 0.3, 0.0])
+        far = np.array([self.origin[0] + 0.3, self.origin[1] + 0.3, 2.2])
         return [(np.maximum(lo, near), np.minimum(hi, far)) for lo, hi in self.regions.values()]
 
 
