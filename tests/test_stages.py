@@ -88,10 +88,13 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
 @pytest.mark.parametrize(
     "task, expected",
     [
-        ('stages = []\n', "stages (line 1): a task needs at least one [[stages]] table"),
+        ("stages = []\n", "stages (line 1): a task needs at least one [[stages]] table"),
         ('[[stages]]\nname = "sit"\n[stages.goal]\ncontacts = ["wings"]\n', "stages[1].goal.contacts.0 (line 4)"),
         ('[[stages]]\nname = "up"\n[stages.goal]\nhead = { z = [1.1, 1.3] }\n', "above what any body reaches"),
-        ('[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n', "stages[1].key_pose.joints: unknown joint"),
+        (
+            '[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n',
+            "stages[1].key_pose.joints: unknown joint",
+        ),
     ],
     ids=["empty-stages", "unknown-contact-part", "head-above-stature", "unknown-key-pose-joint"],
 )

@@ -86,7 +86,8 @@ def _reproduce_staged(config: Config, threads: int, started: float) -> dict:
     iterations, evaluations and wall time."""
     from skelevo.stages import run_stages
 
-    runs = run_stages(config, None, stream=None, threads=threads)
+    with open(os.devnull, "w") as quiet:  # a benchmark prints one line per run, not tables
+        runs = run_stages(config, None, stream=quiet, threads=threads)
     wall = time.perf_counter() - started
     steps = sum(r.simulated_steps for r in runs)
     return {
@@ -100,8 +101,13 @@ def _reproduce_staged(config: Config, threads: int, started: float) -> dict:
         "simulated_steps": steps,
         "simulated_skeleton_s_per_wall_s": steps * config.physics.timestep / wall,
         "stages": [
-            {"name": r.name, "success": r.result.success, "iterations": r.result.iterations,
-             "evaluations": r.result.evaluations, "wall_s": r.wall_s}  # fmt: skip
+            {
+                "name": r.name,
+                "success": r.result.success,
+                "iterations": r.result.iterations,
+                "evaluations": r.result.evaluations,
+                "wall_s": r.wall_s,
+            }  # fmt: skip
             for r in runs
         ],
     }

@@ -107,7 +107,9 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--skeleton", help="a shipped skeleton name or a .skeleton.toml file")
     ev.add_argument("--task", help="a shipped task name or a .task.toml file (see `skelevo task --list`)")
     ev.add_argument("--stage", help="of a staged task: the stage's name or 1-based number (default: the first)")
-    ev.add_argument("--from", dest="from_dir", metavar="RUN_DIR", help="with --stage K > 1: start from this run's stage K start")
+    ev.add_argument(
+        "--from", dest="from_dir", metavar="RUN_DIR", help="with --stage K > 1: start from this run's stage K start"
+    )
 
     rp = sub.add_parser("replay", help="re-simulate one skeleton of a run and save its motion")
     rp.add_argument("run_dir")
@@ -255,9 +257,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         record = staged_record(config, runs, {"optimizer": config.evolution.optimizer})
         write_json(out / "result.json", record)
         done = ", ".join(f"{r.name} {'ok' if r.result.success else 'FAILED'} in {r.result.iterations}" for r in runs)
-        print(f"skelevo: {'every stage succeeded' if record['success'] else 'stage ' + record['failed_stage'] + ' failed'}"
-              f" ({done}; {record['evaluations']} evaluations, {record['timings']['wall_s']:.1f} s); "
-              f"wrote {out / 'result.json'}", flush=True)  # fmt: skip
+        verdict = "every stage succeeded" if record["success"] else f"stage {record['failed_stage']} failed"
+        print(f"skelevo: {verdict} ({done}; {record['evaluations']} evaluations, "
+              f"{record['timings']['wall_s']:.1f} s); wrote {out / 'result.json'}", flush=True)  # fmt: skip
         _after_run(args, out, config)
         return EXIT_OK if record["success"] else EXIT_NOT_ALL_STANDING
     started = time.perf_counter()
@@ -415,10 +417,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     summary = report["summary"] | {"seed": args.seed} | ({"stage": config.stages[k].name} if config.stages else {})
     write_json(out, {**report, "summary": summary, "config": config.model_dump()})
     lo, hi = summary["random_standing_rate_95ci"]
-    zero = "stands" if summary["zero_stands"] else "does not stand"
+    reach, reaches = ("reach the goal of stage " + summary["stage"],) * 2 if config.stages else ("stand", "stands")
+    zero = reaches if summary["zero_stands"] else f"does not {reach}"
     print(
         f"skelevo: zero vector {zero} ({summary['zero_outcome']}); "
-        f"{summary['random_standing']} of {args.random} random vectors stand "
+        f"{summary['random_standing']} of {args.random} random vectors {reach} "
         f"({100 * summary['random_standing_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} %); wrote {out}"
     )
     return EXIT_OK

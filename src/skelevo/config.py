@@ -93,7 +93,9 @@ class Region(_Section):
     @classmethod
     def _ordered(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
         if v is not None and not v[0] < v[1]:
-            raise ValueError(f"expected [min, max] with min < max (an empty region is never reached), found [{v[0]}, {v[1]}]")
+            raise ValueError(
+                f"expected [min, max] with min < max (an empty region is never reached), found [{v[0]}, {v[1]}]"
+            )
         return v
 
 
@@ -125,7 +127,10 @@ class GoalConfig(_Section):
         for name, region in self.regions().items():
             if region.z is not None and region.z[0] > Z_REACH:
                 unit = "standing hip height" if name == "hips" else "stature"
-                raise ValueError(f"goal.{name}.z: [{region.z[0]:g}, {region.z[1]:g}] x {unit} is above what any body reaches ({Z_REACH:g})")
+                raise ValueError(
+                    f"goal.{name}.z: [{region.z[0]:g}, {region.z[1]:g}] x {unit} "
+                    f"is above what any body reaches ({Z_REACH:g})"
+                )
             if region.z is not None and region.z[1] <= 0:
                 raise ValueError(f"goal.{name}.z: [{region.z[0]:g}, {region.z[1]:g}] is below the floor")
         if len(set(self.contacts)) != len(self.contacts):
@@ -439,7 +444,9 @@ class Config(_Section):
         names = [stage.name for stage in v]
         for k, name in enumerate(names):
             if name in names[:k]:
-                raise ValueError(f"stage name {name!r} is used twice (found at stages[{names.index(name) + 1}] and [{k + 1}])")
+                raise ValueError(
+                    f"stage name {name!r} is used twice (found at stages[{names.index(name) + 1}] and [{k + 1}])"
+                )
         return v
 
     @model_validator(mode="after")
@@ -532,8 +539,8 @@ def _key_text(loc: tuple) -> str:
     """Returns a location as a person reads it: ``stages[2].tone.ramp_time`` (1-based stage)."""
     out = ""
     for part in loc:
-        out += f"[{part + 1}]" if isinstance(part, int) and out.endswith("stages") else (
-            f".{part}" if out else str(part)
+        out += (
+            f"[{part + 1}]" if isinstance(part, int) and out.endswith("stages") else (f".{part}" if out else str(part))
         )
     return out
 
@@ -599,7 +606,11 @@ def _check_stages(config: Config, source: str, text: str) -> None:
             loc = tuple(error["loc"])
             if loc[:2] == ("fitness", "goal"):
                 error = {**error, "loc": ("goal", *loc[2:])}
-            elif not loc and error["msg"].startswith("Value error, physics.static_time:") and "static_time" not in stage.physics:
+            elif (
+                not loc
+                and error["msg"].startswith("Value error, physics.static_time:")
+                and "static_time" not in stage.physics
+            ):
                 error = {**error, "msg": error["msg"].replace("physics.static_time:", "hold_time:", 1)}
             raise ConfigError(f"{source}: {_describe(error, text, ('stages', k))}") from None
 

@@ -49,7 +49,10 @@ class Part:
 def trunk_bones(skeleton: Skeleton) -> tuple[str, ...]:
     """Returns the root-to-shoulder-girdle path: the lowest common ancestor of the head and
     the hands and every bone between it and the root."""
-    paths = [[skeleton.bone(n).name, *(b.name for b in skeleton.backward_sequence(n))] for n in (skeleton.head, *skeleton.hands)]
+    paths = [
+        [skeleton.bone(n).name, *(b.name for b in skeleton.backward_sequence(n))]
+        for n in (skeleton.head, *skeleton.hands)
+    ]
     common = set(paths[0]).intersection(*paths[1:])
     top = next(n for n in paths[0] if n in common)  # the lowest one: paths run upwards from the part
     return (top, *(b.name for b in skeleton.backward_sequence(top)))[::-1]

@@ -244,7 +244,11 @@ def annotate(picture: np.ndarray, row: dict, iterations: int, stage: str | None 
     font = _font(size)
     margin = size // 2
     standing = sum(bool(s) for s in row["standing"])
-    label = f"iteration {row['iteration']} of {iterations}" if stage is None else f"{stage}: {row['iteration']} of {iterations}"
+    label = (
+        f"iteration {row['iteration']} of {iterations}"
+        if stage is None
+        else f"{stage}: {row['iteration']} of {iterations}"
+    )
     draw.text((margin, margin // 2), label, fill=(20, 20, 20), font=font)
     reached = f"standing {standing}/{n}" if stage is None else f"at goal {standing}/{n}"
     draw.text((width // 3, margin // 2), reached, fill=(20, 20, 20), font=font)

@@ -18,7 +18,6 @@ ends with the same result as an uninterrupted run.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -113,59 +112,74 @@ def stage_header(k: int, n: int, name: str) -> str:
 
 
 def run_stages(
-    config: Config, out: Path | None, resuming: bool = False, stream: TextIO | None = sys.stdout, threads: int | None = None
+    config: Config, out: Path | None, resuming: bool = False, stream: TextIO = sys.stdout, threads: int | None = None
 ) -> list[StageRun]:
     """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
     up to the first that did not succeed. Prints the iteration table with a header line
-    per stage to ``stream`` (None: nothing). KeyboardInterrupt passes through after the
-    last checkpoint is written. out None: nothing is written (a benchmark's run)."""
-    if stream is None:
-        stream = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the run's printing
+    per stage to ``stream``. KeyboardInterrupt passes through after the last checkpoint is
+    written. out None: nothing is written (a benchmark's run)."""
     configs = check_stages(config)
     runs: list[StageRun] = []
     start: StageStart | None = None
     for k, stage_cfg in enumerate(configs):
-        started = time.perf_counter()
-        with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
-            scene = evaluator.scene
-            if out is not None and k == 0:
-                rundir.start(out, config, scene.seated_state, resuming)
-            elif out is not None:
-                _check_or_store(out, k, scene.seated_state, resuming)
-            optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
-            name = checkpoint_name(k)
-            checkpoint = load_checkpoint(out, stage_cfg, optimizer.name, scene.plan.size, name) if resuming else None
-            earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
-
-            def timings() -> dict:
-                return {
-                    "wall_s": earlier["wall_s"] + time.perf_counter() - started,
-                    "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
-                    "resumes": earlier["resumes"] + 1,
-                }
-
-            def on_iteration(row, so_far) -> None:
-                if out is not None:
-                    save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
-                print_row(row, stream)
-
-            print(stage_header(k, len(configs), config.stages[k].name), file=stream, flush=True)
-            so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
-            if checkpoint:
-                checkpoint.check_replay(optimizer, so_far)
-            print(TABLE_HEADER, file=stream, flush=True)
-            for row in so_far.history:
-                print_row(row, stream)
-            result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
-            if result.success and k + 1 < len(configs):
-                start = next_start(evaluator, result, config.stages[k].key_pose)
-            spent = timings()
-        runs.append(
-            StageRun(config.stages[k].name, stage_cfg, result, list(scene.plan.bones), spent["wall_s"], spent["simulated_steps"])
-        )
-        if not result.success:
+        print(stage_header(k, len(configs), config.stages[k].name), file=stream, flush=True)
+        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, stream, threads)
+        runs.append(run)
+        if not run.result.success:
             break
     return runs
+
+
+def _run_stage(
+    config: Config,
+    k: int,
+    stage_cfg: Config,
+    start: StageStart | None,
+    out: Path | None,
+    resuming: bool,
+    stream: TextIO,
+    threads: int | None,
+) -> tuple[StageRun, StageStart | None]:
+    """Runs stage k (0-based) from ``start``; returns it and the next stage's start (None
+    when it failed or is the last)."""
+    started = time.perf_counter()
+    with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
+        scene = evaluator.scene
+        if out is not None and k == 0:
+            rundir.start(out, config, scene.seated_state, resuming)
+        elif out is not None:
+            _check_or_store(out, k, scene.seated_state, resuming)
+        optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
+        name = checkpoint_name(k)
+        checkpoint = load_checkpoint(out, stage_cfg, optimizer.name, scene.plan.size, name) if resuming else None
+        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+
+        def timings() -> dict:
+            return {
+                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+                "resumes": earlier["resumes"] + 1,
+            }
+
+        def on_iteration(row, so_far) -> None:
+            if out is not None:
+                save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
+            print_row(row, stream)
+
+        so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
+        if checkpoint:
+            checkpoint.check_replay(optimizer, so_far)
+        print(TABLE_HEADER, file=stream, flush=True)
+        for row in so_far.history:
+            print_row(row, stream)
+        result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
+        last = k + 1 == len(config.stages)
+        following = next_start(evaluator, result, config.stages[k].key_pose) if result.success and not last else None
+        spent = timings()
+    run = StageRun(
+        config.stages[k].name, stage_cfg, result, list(scene.plan.bones), spent["wall_s"], spent["simulated_steps"]
+    )
+    return run, following
 
 
 def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
@@ -219,7 +233,9 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
     }
 
 
-def chained_starts(config: Config, record: dict, run_dir: Path | None, threads: int | None = 1) -> list[StageStart | None]:
+def chained_starts(
+    config: Config, record: dict, run_dir: Path | None, threads: int | None = 1
+) -> list[StageStart | None]:
     """Returns the start of every stage a finished run reached (None: stage 1, the task's
     start), regenerated by simulating each stage's best genome from its own start, and
     checked against the run directory's stored start files (ConfigError if one differs)."""
@@ -258,8 +274,9 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
         path = Path(from_dir) / start_file(k)
         try:
             state = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"--from {from_dir}: cannot read {start_file(k)} (did the run reach stage {k + 1}?)") from None
+        except (OSError, ValueError):
+            reached = f"did the run reach stage {k + 1}?"
+            raise ConfigError(f"--from {from_dir}: cannot read {start_file(k)} ({reached})") from None
         start = StageStart(state, config.stages[k - 1].key_pose)
     else:
         for j in range(k):

@@ -53,7 +53,9 @@ def export_motion(
     run_dir = Path(run_dir)
     if load_result(run_dir).get("stages"):  # a staged run: the stages' best motions in sequence
         if skeleton is not None or iteration is not None:
-            raise ConfigError("a staged run exports the best of each stage in sequence; leave out --skeleton and --iteration")
+            raise ConfigError(
+                "a staged run exports the best of each stage in sequence; leave out --skeleton and --iteration"
+            )
         if fps not in FRAME_RATES:
             raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
         motion = staged_motion(run_dir)
@@ -83,7 +85,9 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     started = time.perf_counter()
     run_dir = Path(run_dir)
     result = load_result(run_dir)
-    history = result["stages"][-1]["history"] if result.get("stages") else result["history"]  # a staged run: its last stage
+    history = (
+        result["stages"][-1]["history"] if result.get("stages") else result["history"]
+    )  # a staged run: its last stage
     iteration = len(history) if iteration is None else iteration
     n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
     tracks, bones = motion_tracks(run_dir, list(range(1, n + 1)), iteration, fps)
