@@ -16,7 +16,7 @@ import pytest
 from PIL import Image
 
 from skelevo.cli import main
-from skelevo.config import load_config, stage_config, with_overrides
+from skelevo.config import PARTS, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.parts import resolve_parts
@@ -77,6 +77,7 @@ def test_a_task_without_stages_reads_and_dumps_as_before():
 def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_hands(tmp_path):
     skeleton = load_skeleton("adult-male-neck")
     parts = resolve_parts(skeleton)
+    assert set(parts) == set(PARTS)
     assert parts["knees"].bones == ("L-LowerLeg", "R-LowerLeg")  # the knee ends of the thighs
     assert parts["elbows"].bones == ("L-LowerArm", "R-LowerArm")
     assert parts["trunk"].bones == ("Spine1", "Spine2", "Spine3")  # not the Neck
@@ -196,3 +197,49 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
     assert len(rendered.frames_per_iteration) == iterations
     strip = np.asarray(Image.open(copy / "filmstrip.png"))
     assert strip.shape[0] == iterations * rendered.height
+
+
+def test_the_default_experiment_runs_as_before_stages_existed(tmp_path):
+    # Seed 0 of the default experiment, measured on this code before the stages were
+    # added: every skeleton stands after 7 iterations and 21 evaluations.
+    out = tmp_path / "default"
+    assert main(["run", "--seed", "0", "--threads", "1", "--out", str(out), *AFTER_RUN_OFF]) == 0
+    record = json.loads((out / "result.json").read_text())
+    assert (record["iterations"], record["evaluations"]) == (7, 21)
+    assert "stages" not in record and "stages" not in record["config"]
+    assert not list(out.glob("stage-*"))
+
+
+def _state_of(scene, qpos):
+    """Returns the mjSTATE_FULLPHYSICS of a body at rest in the pose qpos, (1 x nstate)."""
+    import mujoco
+
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = qpos
+    state = np.empty(mujoco.mj_stateSize(scene.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(scene.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return state[None]
+
+
+def test_a_stage_goal_scores_the_distance_to_each_region_and_the_height_of_each_contact():
+    from skelevo.fitness import make_goal, stage_distances
+    from skelevo.model import pose_qpos
+
+    config = load_config(task="supine")
+    with Evaluator(config, threads=1) as sit:  # a staged config's evaluator is its first stage's
+        scene, goal = sit.scene, sit.goal
+        standing = pose_qpos(scene.built, {})  # upright, feet flat on the floor
+        goal.reader.pose(standing)
+        hips_z, head_z = goal.reader.points("hips")[0, 2], goal.reader.points("head")[0, 2]
+        regions, contacts = stage_distances(scene, goal, _state_of(scene, standing))
+        # the head is inside its region (>= 0.37 x stature); the hips are far above theirs
+        assert head_z > 0.37 * scene.built.skeleton.stature
+        assert regions[0] == pytest.approx(hips_z - 0.214 * scene.built.standing_hip_height)
+        assert contacts[0] == 0  # the sit asks for no contact
+    with Evaluator(stage_config(config, 1), threads=1) as crouch:  # its goal; no matter where it starts
+        crouch_goal = make_goal(crouch.scene)
+    _, contacts = stage_distances(scene, crouch_goal, _state_of(scene, standing))
+    crouch_goal.reader.pose(standing)
+    hands = crouch_goal.reader.floor_gaps("hands").max()
+    assert crouch_goal.reader.floor_gaps("feet").max() == pytest.approx(0, abs=1e-6)  # flat feet touch
+    assert contacts[0] == pytest.approx(hands - 0.03)  # only the hands hanging at the sides count

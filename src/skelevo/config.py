@@ -73,9 +73,9 @@ class Box(_Section):
         return v
 
 
-PARTS = ("feet", "heels", "toes", "hips", "buttocks", "head", "hands", "knees", "elbows", "trunk", "back")
-"""Body parts a stage goal or a start may name (resolved per skeleton by skelevo.parts)."""
 PartName = Literal["feet", "heels", "toes", "hips", "buttocks", "head", "hands", "knees", "elbows", "trunk", "back"]
+PARTS: tuple[str, ...] = get_args(PartName)
+"""Body parts a stage goal or a start may name (resolved per skeleton by skelevo.parts)."""
 Z_REACH = 1.0
 """No part's point reaches above this multiple of stature (hips: of the standing hip height)."""
 
@@ -101,7 +101,8 @@ class Region(_Section):
 
 class GoalConfig(_Section):
     """A stage's goal, generalising B1-B3: a region per named part and the parts that
-    must rest on the floor (every bone of the part within ``fitness.ground_tolerance``)."""
+    must rest on the floor (every bone of the part within ``fitness.ground_tolerance``; a
+    foot with all its sole corners, so that it is flat)."""
 
     feet: Region | None = None
     heels: Region | None = None
@@ -547,8 +548,6 @@ def _key_text(loc: tuple) -> str:
 
 def _describe(error: dict, text: str, prefix: tuple = ()) -> str:
     full = tuple(p for p in error["loc"] if p not in _UNION_BRANCHES and not str(p).startswith("function-"))
-    if full[:1] == ("stages",) and len(full) > 1 and not isinstance(full[1], int):
-        full = full[1:]  # never: stages is a list
     loc = tuple(p for p in full if not isinstance(p, int))
     key = _key_text(prefix + full) or "(top level)"
     where = key + ("" if error["type"] == "missing" else _line_of(text, prefix + full))

@@ -19,11 +19,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from skelevo.config import PARTS
 from skelevo.model import BuiltModel, lowest_point
 from skelevo.skeleton import Skeleton
 
-PARTS = ("feet", "heels", "toes", "hips", "buttocks", "head", "hands", "knees", "elbows", "trunk", "back")
-"""The part names a task may use."""
 
 # Sole corner k of each foot is (sx, sy) = [(1, 1), (1, -1), (-1, 1), (-1, -1)][k] (model.py):
 # corners 0-1 are at the toe end, 2-3 at the heel end.

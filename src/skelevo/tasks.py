@@ -12,6 +12,13 @@ A ``[skeleton.NAME]`` table holds what one skeleton needs on top of the task (e.
 body with shorter arms puts its hands down with another shoulder angle); NAME is a
 shipped skeleton name or a skeleton file's name without ``.skeleton.toml``. The task's
 ``description`` says in one line what it is.
+
+A task may also name its ``[start]`` (a posture and the parts that rest on the floor, for
+``skelevo.start_pose``) and an ordered list of ``[[stages]]``, each with a name, hold
+time, key pose, goal and partial sections of its own (``config.StageConfig``), learned
+stage by stage (``skelevo.stages``):
+
+    defaults < task < stage < --config file < command line
 """
 
 from __future__ import annotations
