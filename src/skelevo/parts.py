@@ -23,7 +23,6 @@ from skelevo.config import PARTS
 from skelevo.model import BuiltModel, lowest_point
 from skelevo.skeleton import Skeleton
 
-
 # Sole corner k of each foot is (sx, sy) = [(1, 1), (1, -1), (-1, 1), (-1, -1)][k] (model.py):
 # corners 0-1 are at the toe end, 2-3 at the heel end.
 _TOE_CORNERS, _HEEL_CORNERS = (0, 1), (2, 3)
@@ -61,7 +60,7 @@ def resolve_parts(skeleton: Skeleton) -> dict[str, Part]:
     """Returns every part of PARTS for this skeleton."""
     parents = {b.name: b.parent for b in skeleton.bones}
     trunk = trunk_bones(skeleton)
-    return {
+    parts = {
         "feet": Part("feet", skeleton.feet, "soles"),
         "heels": Part("heels", skeleton.feet, "soles", _HEEL_CORNERS),
         "toes": Part("toes", skeleton.feet, "soles", _TOE_CORNERS),
@@ -74,6 +73,7 @@ def resolve_parts(skeleton: Skeleton) -> dict[str, Part]:
         "trunk": Part("trunk", trunk, "com"),
         "back": Part("back", trunk, "com"),
     }
+    return {name: parts[name] for name in PARTS}  # every name a task may use, no other
 
 
 class PartReader:
