@@ -94,7 +94,7 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
         ('[[stages]]\nname = "up"\n[stages.goal]\nhead = { z = [1.1, 1.3] }\n', "above what any body reaches"),
         (
             '[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n',
-            "stages[1].key_pose.joints: unknown joint",
+            "bad.task.toml: stages[1].key_pose.joints (line 3): unknown joint",
         ),
     ],
     ids=["empty-stages", "unknown-contact-part", "head-above-stature", "unknown-key-pose-joint"],

@@ -498,7 +498,7 @@ def _toml_path(header: str) -> tuple[str, ...]:
     return tuple(p.strip().strip('"') for p in header.split("."))
 
 
-def _line_of(text: str, loc: tuple) -> str:
+def line_of(text: str, loc: tuple) -> str:
     """Returns " (line N)" for the line of ``text`` that sets the key at ``loc`` (or, if
     no line sets it, the nearest enclosing key or table), or "". Integers in ``loc`` index
     arrays of tables (``[[stages]]``)."""
@@ -550,7 +550,7 @@ def _describe(error: dict, text: str, prefix: tuple = ()) -> str:
     full = tuple(p for p in error["loc"] if p not in _UNION_BRANCHES and not str(p).startswith("function-"))
     loc = tuple(p for p in full if not isinstance(p, int))
     key = _key_text(prefix + full) or "(top level)"
-    where = key + ("" if error["type"] == "missing" else _line_of(text, prefix + full))
+    where = key + ("" if error["type"] == "missing" else line_of(text, prefix + full))
     if error["type"] == "extra_forbidden":
         owner, last = _locate(Config, loc)
         if prefix == () and loc[:1] == ("stages",):
@@ -569,7 +569,7 @@ def _describe(error: dict, text: str, prefix: tuple = ()) -> str:
         inner, message = message.split(": ", 1)
         path = full[:-1] + tuple(inner.split(".")) if full else tuple(inner.split("."))
         key = _key_text(prefix + path)
-        where = key + _line_of(text, prefix + path)
+        where = key + line_of(text, prefix + path)
     if error["type"] == "value_error" and "found" in message:
         found_text = ""  # the validator's message already says what it found
     if error["type"] in ("model_type", "model_attributes_type", "dict_type"):

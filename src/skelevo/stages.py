@@ -28,7 +28,7 @@ import numpy as np
 
 from skelevo import rundir
 from skelevo.checkpoint import load_checkpoint, save_checkpoint
-from skelevo.config import Config, stage_config
+from skelevo.config import Config, line_of, stage_config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.evolution import EvolutionResult, evolve, replay
@@ -38,6 +38,7 @@ from skelevo.optimizers import make_optimizer
 from skelevo.results import TABLE_HEADER, iteration_record, machine_info, print_row, write_npy
 from skelevo.simulation import StageStart
 from skelevo.skeleton import load_skeleton
+from skelevo.tasks import load_task
 
 
 def checkpoint_name(k: int) -> str:
@@ -66,12 +67,25 @@ def check_stages(config: Config) -> list[Config]:
     configs = [stage_config(config, k) for k in range(len(config.stages))]
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
     for k, stage in enumerate(config.stages):
-        checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+        try:
+            checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+        except ConfigError as exc:
+            raise ConfigError(_in_task_file(config, k, str(exc))) from None
         if configs[k].evolution.population != config.evolution.population:
             raise ConfigError(f"stages[{k + 1}].evolution.population: every stage has the task's population")
         if configs[k].forces.active_bones == "auto":
             raise ConfigError(f'stages[{k + 1}].forces.active_bones: "auto" is not available for staged tasks')
     return configs
+
+
+def _in_task_file(config: Config, k: int, message: str) -> str:
+    """Returns a message about stage k's key pose naming the task file and its line, when
+    the stages are the task file's (not set by a config file)."""
+    document, source, text = load_task(config.task)
+    if [s.get("name") for s in document.get("stages", [])] != [s.name for s in config.stages]:
+        return message
+    key, rest = message.split(": ", 1)
+    return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
 
 
 def next_start(evaluator: Evaluator, result: EvolutionResult, key_pose) -> StageStart:
