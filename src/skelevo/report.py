@@ -107,6 +107,15 @@ def report_html(run_dir: Path) -> str:
         if result["success"]
         else f"{result.get('standing_at_end', '?')} of {population} stand after {result['iterations']} iterations"
     )
+    if result.get("stages"):  # a staged run: how each stage went
+        verdict += (
+            " (stages: "
+            + ", ".join(
+                f"{st['name']} {'reached' if st['success'] else 'FAILED'} in {st['iterations']}"
+                for st in result["stages"]
+            )
+            + ")"
+        )
     wall = result.get("timings", {}).get("wall_s")
     facts = [
         f"seed {result['seed']}",
