@@ -108,14 +108,15 @@ def report_html(run_dir: Path) -> str:
         else f"{result.get('standing_at_end', '?')} of {population} stand after {result['iterations']} iterations"
     )
     if result.get("stages"):  # a staged run: how each stage went
-        verdict += (
-            " (stages: "
-            + ", ".join(
-                f"{st['name']} {'reached' if st['success'] else 'FAILED'} in {st['iterations']}"
-                for st in result["stages"]
+        if not result["success"]:
+            verdict = (
+                f"{result['standing_at_end']} of {population} at the goal of stage {result['failed_stage']} "
+                f"after {result['iterations']} iterations"
             )
-            + ")"
-        )
+        went = [
+            f"{st['name']} {'reached' if st['success'] else 'FAILED'} in {st['iterations']}" for st in result["stages"]
+        ]
+        verdict += f" (stages: {', '.join(went)})"
     wall = result.get("timings", {}).get("wall_s")
     facts = [
         f"seed {result['seed']}",
