@@ -1,0 +1,213 @@
+"""How an animator would judge a rise: realism measures of one simulated motion.
+
+Not in the paper. Each measure is computed from the states a skeleton passed through,
+from the start state (time 0) until it settled, at the physics timestep:
+
+- foot slide: per foot, the horizontal travel of the sole's centre while the foot is on
+  the floor (its lowest sole corner within ``ON_FLOOR`` of it) in two consecutive steps;
+  a foot that leaves the floor and is put down again makes a *step*, counted apart with
+  the horizontal distance between lift-off and touch-down.
+- overlap: the deepest interpenetration between the geoms of two bones that are not
+  adjacent, over the motion (sampled every ``OVERLAP_EVERY`` steps). Bones with no joint
+  (the clavicles on Spine3, the hip bones on Spine1) are rigid parts of their parent, so
+  "adjacent" is a joint between two rigid groups; pairs that already overlap in the
+  standing reference pose (the box geometry cannot avoid them: e.g. the pelvis box and the
+  tops of the thighs) are excluded and listed in ``Realism.excluded_pairs``.
+- rise duration: from the first impulse to the first instant the centre of mass is within
+  5 % of its final height.
+- peak flexion of the hips and knees (the first dof of each joint, flexion positive, as the
+  skeleton files define it) and of the trunk (the mid-hip to neck line against the
+  vertical, forward positive), degrees.
+- jitter: mean absolute second difference of the hinge angles, rad/s².
+- tone work: the mechanical work of the joint drives, the integral of |torque × joint
+  speed| over the motion, J, and per kilogram of body mass.
+- help: the external impulse of the evolved forces as a multiple of body weight × 1 s.
+
+Human figures to compare with are in docs/benchmarks.md ("Realism").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+
+from skelevo.simulation import Scene
+
+ON_FLOOR = 0.02  # m: a sole corner this close to the floor is on it (issue 13)
+OVERLAP_EVERY = 5  # physics steps between overlap checks (20 ms at the default 4 ms)
+RISEN = 0.05  # fraction of the final CoM height that counts as arrived
+
+
+@dataclass(frozen=True)
+class Realism:
+    """Realism measures of one motion; lengths in m, angles in degrees, times in s."""
+
+    foot_slide_m: list[float]  # per foot (skeleton.feet order): travel on the floor
+    steps: int  # foot lifts followed by a touch-down
+    step_length_m: list[float]  # horizontal length of each step
+    deepest_overlap_m: float  # deepest interpenetration of non-adjacent bones (0: none)
+    overlap_bones: list[str]  # the two bones of that overlap ([] if none)
+    rise_duration_s: float | None  # None: the CoM never came within 5 % of its final height
+    peak_hip_flexion_deg: float
+    peak_knee_flexion_deg: float
+    peak_trunk_flexion_deg: float
+    jitter_rad_s2: float
+    tone_work_J: float
+    tone_work_J_per_kg: float
+    impulse_bw: float  # total external impulse / (body weight x 1 s)
+    excluded_pairs: list[list[str]] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        """Returns the measures as a JSON-ready dict (floats rounded to 0.1 mm or 0.01)."""
+        return {k: _rounded(v) for k, v in asdict(self).items()}
+
+
+def _rounded(value):
+    if isinstance(value, float):
+        return round(value, 4)
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return value
+
+
+def _rigid_groups(scene: Scene) -> dict[int, int]:
+    """Returns, per MuJoCo body id, the id of the body its rigid group hangs from: a body
+    without joints belongs to its parent's group."""
+    model = scene.model
+    group = {}
+    for body in range(1, model.nbody):
+        root = body
+        while model.body_jntnum[root] == 0 and model.body_parentid[root] != 0:
+            root = model.body_parentid[root]
+        group[body] = root
+    return group
+
+
+def overlap_pairs(scene: Scene) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Returns (checked, excluded) geom pairs: geoms of bones in different rigid groups that
+    are not joined by a joint; excluded are those already interpenetrating when standing."""
+    model = scene.model
+    group = _rigid_groups(scene)
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # qpos0: the standing reference pose
+    fromto = np.zeros(6)
+    checked, excluded = [], []
+    for i, a in enumerate(geoms):
+        for b in geoms[i + 1 :]:
+            ga, gb = group[model.geom_bodyid[a]], group[model.geom_bodyid[b]]
+            if ga == gb or group.get(model.body_parentid[ga]) == gb or group.get(model.body_parentid[gb]) == ga:
+                continue
+            if mujoco.mj_geomDistance(model, data, a, b, 0.05, fromto) < 0:
+                excluded.append((a, b))
+            else:
+                checked.append((a, b))
+    return checked, excluded
+
+
+def _flexion_dofs(scene: Scene) -> tuple[list[int], list[int]]:
+    """Returns the qpos addresses of the hips' and the knees' flexion dofs: the first dof of
+    the joint of each child of a hip bone, and of that child's child."""
+    skeleton, built = scene.built.skeleton, scene.built
+    hips, knees = [], []
+    for hip in skeleton.hips:
+        thigh = next(b for b in skeleton.bones if b.parent == hip)
+        shank = next(b for b in skeleton.bones if b.parent == thigh.name)
+        hips.append(built.hinge_qpos[thigh.joint.name][0])
+        knees.append(built.hinge_qpos[shank.joint.name][0])
+    return hips, knees
+
+
+def measure(scene: Scene, states: np.ndarray, genome: np.ndarray) -> Realism:
+    """Returns the realism measures of one motion.
+
+    states: (nstep x nstate) mjSTATE_FULLPHYSICS rows from time 0 (the start state) until
+    the skeleton settled, one per physics step. genome: (n_genes,) its impulses, N·s.
+    """
+    model, built, skeleton = scene.model, scene.built, scene.built.skeleton
+    nq, nv, h = model.nq, model.nv, scene.timestep
+    qpos, qvel = states[:, 1 : 1 + nq], states[:, 1 + nq : 1 + nq + nv]
+    nstep = len(states)
+    controls = scene.window_controls(np.atleast_2d(genome), min(nstep, scene.window_steps))[0, :, : model.nu]
+    layout = built.sensors
+    data = mujoco.MjData(model)
+    soles = np.empty((nstep, layout.n_feet, 4, 3))
+    com = np.empty(nstep)
+    trunk = np.empty(nstep)
+    power = np.empty(nstep)
+    checked, excluded = overlap_pairs(scene)
+    deepest, deepest_pair = 0.0, None
+    fromto = np.zeros(6)
+    root, neck = built.body_ids[0], model.body(skeleton.head).id
+    for t in range(nstep):
+        data.qpos[:], data.qvel[:] = qpos[t], qvel[t]
+        data.ctrl[:] = controls[t] if t < len(controls) else scene.standing_ctrl
+        mujoco.mj_forward(model, data)
+        soles[t] = data.sensordata[layout.soles].reshape(layout.n_feet, 4, 3)
+        com[t] = data.sensordata[layout.com][2]
+        line = data.xpos[neck] - data.xpos[root]
+        forward = data.xmat[root].reshape(3, 3)[:, 0]
+        lean = line[:2] @ (forward[:2] / max(np.linalg.norm(forward[:2]), 1e-9))
+        trunk[t] = math.degrees(math.atan2(lean, line[2]))
+        joint_speed = data.actuator_velocity
+        power[t] = np.abs(data.actuator_force * joint_speed).sum()
+        if t % OVERLAP_EVERY == 0:
+            for a, b in checked:
+                d = mujoco.mj_geomDistance(model, data, a, b, 0.0, fromto)
+                if d < -deepest:
+                    deepest, deepest_pair = -d, (a, b)
+
+    slide, steps, step_lengths = _foot_travel(soles)
+    final = com[-1]
+    first_impulse = int(scene.plan.steps.min())
+    arrived = np.nonzero(np.abs(com[first_impulse:] - final) <= RISEN * final)[0]
+    hips, knees = _flexion_dofs(scene)
+    hinges = np.concatenate(list(built.hinge_qpos.values()))
+    angles = qpos[:, hinges]
+    jitter = float(np.abs(np.diff(angles, n=2, axis=0)).mean() / h**2) if nstep > 2 else 0.0
+    work = float(power.sum() * h)
+    weight = skeleton.mass * -model.opt.gravity[2]
+
+    def bone(g: int) -> str:
+        return model.body(model.geom_bodyid[g]).name
+
+    return Realism(
+        foot_slide_m=slide,
+        steps=steps,
+        step_length_m=step_lengths,
+        deepest_overlap_m=deepest,
+        overlap_bones=[bone(deepest_pair[0]), bone(deepest_pair[1])] if deepest_pair else [],
+        rise_duration_s=float(arrived[0] * h) if len(arrived) else None,
+        peak_hip_flexion_deg=math.degrees(float(qpos[:, hips].max())),
+        peak_knee_flexion_deg=math.degrees(float(qpos[:, knees].max())),
+        peak_trunk_flexion_deg=float(trunk.max()),
+        jitter_rad_s2=jitter,
+        tone_work_J=work,
+        tone_work_J_per_kg=work / skeleton.mass,
+        impulse_bw=float(scene.config.forces.chi * np.sum(genome) / weight),
+        excluded_pairs=sorted({tuple(sorted((bone(a), bone(b)))) for a, b in excluded}, key=str),
+    )
+
+
+def _foot_travel(soles: np.ndarray) -> tuple[list[float], int, list[float]]:
+    """Returns each foot's travel on the floor, the number of steps and their lengths.
+
+    soles: (nstep x n_feet x 4 x 3) sole corner positions, m."""
+    centre = soles[..., :2].mean(axis=2)  # (nstep x n_feet x 2)
+    down = soles[..., 2].min(axis=2) <= ON_FLOOR  # (nstep x n_feet)
+    moved = np.linalg.norm(np.diff(centre, axis=0), axis=2)  # (nstep-1 x n_feet)
+    slide = (moved * (down[1:] & down[:-1])).sum(axis=0)
+    steps, lengths = 0, []
+    for foot in range(down.shape[1]):
+        lifted_at = None
+        for t in range(1, len(down)):
+            if down[t - 1, foot] and not down[t, foot]:
+                lifted_at = t - 1
+            elif lifted_at is not None and down[t, foot] and not down[t - 1, foot]:
+                steps += 1
+                lengths.append(float(np.linalg.norm(centre[t, foot] - centre[lifted_at, foot])))
+                lifted_at = None
+    return [float(s) for s in slide], steps, lengths

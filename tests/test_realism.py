@@ -1,0 +1,86 @@
+import mujoco
+import numpy as np
+import pytest
+
+from skelevo import realism
+from skelevo.evaluator import evaluate
+from skelevo.model import pose_qpos
+
+FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _states(scene, qpos_rows):
+    """Returns mjSTATE_FULLPHYSICS rows for kinematic qpos rows, at rest (qvel 0)."""
+    model, data = scene.model, mujoco.MjData(scene.model)
+    rows = []
+    for t, qpos in enumerate(qpos_rows):
+        data.qpos[:] = qpos
+        data.time = t * scene.timestep
+        row = np.empty(mujoco.mj_stateSize(model, FULL))
+        mujoco.mj_getState(model, data, row, FULL)
+        rows.append(row)
+    return np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def standing(evaluator):
+    return pose_qpos(evaluator.scene.built, {}, 0.0)
+
+
+def test_a_body_standing_still_has_no_slide_no_step_no_overlap_and_no_jitter(evaluator, standing):
+    scene = evaluator.scene
+    measures = realism.measure(scene, _states(scene, [standing] * 50), np.zeros(scene.plan.size))
+    assert measures.foot_slide_m == [0.0, 0.0]
+    assert measures.steps == 0
+    assert measures.deepest_overlap_m == 0.0
+    assert measures.jitter_rad_s2 == 0.0
+    assert measures.impulse_bw == 0.0
+
+
+def test_feet_dragged_along_the_floor_slide_as_far_as_they_travel(evaluator, standing):
+    scene = evaluator.scene
+    rows = [standing + np.eye(scene.model.nq)[0] * 0.1 * k / 49 for k in range(50)]  # 10 cm forward
+    measures = realism.measure(scene, _states(scene, rows), np.zeros(scene.plan.size))
+    assert measures.foot_slide_m == pytest.approx([0.1, 0.1], abs=1e-9)
+
+
+def test_a_foot_that_lifts_and_lands_elsewhere_is_a_step_not_a_slide(evaluator, standing):
+    scene = evaluator.scene
+    up = np.eye(scene.model.nq)[2] * 0.05  # the whole body 5 cm up: both feet off the floor
+    ahead = np.eye(scene.model.nq)[0] * 0.3
+    rows = [standing] * 10 + [standing + up + ahead * k / 9 for k in range(10)] + [standing + ahead] * 10
+    measures = realism.measure(scene, _states(scene, rows), np.zeros(scene.plan.size))
+    assert measures.steps == 2  # both feet
+    assert measures.step_length_m == pytest.approx([0.3, 0.3], abs=0.04)
+    assert max(measures.foot_slide_m) < 0.04  # only the instants on the floor count
+
+
+def test_the_paper_seat_puts_the_chest_inside_the_thighs(evaluator):
+    """The crouch start (issue 13): Spine3 sits several cm inside the thighs; the measure
+    sees it because the trunk and the thighs are not joined by a joint."""
+    scene = evaluator.scene
+    measures = realism.measure(scene, scene.seated_state[None, :], np.zeros(scene.plan.size))
+    assert measures.deepest_overlap_m > 0.05
+    assert set(measures.overlap_bones) & {"Spine3", "Spine2"}
+    assert any("UpperLeg" in bone for bone in measures.overlap_bones)
+
+
+def test_arms_resting_on_the_thighs_when_standing_are_excluded_and_listed(evaluator):
+    checked, excluded = realism.overlap_pairs(evaluator.scene)
+    model = evaluator.scene.model
+    names = {tuple(sorted(model.body(model.geom_bodyid[g]).name for g in pair)) for pair in excluded}
+    assert all("Spine3" not in pair for pair in names)  # the trunk is always measured
+    assert len(checked) > 100
+
+
+def test_a_random_rise_has_a_duration_flexion_and_the_help_the_fitness_reports(evaluator):
+    genome = evaluator.plan.sample(np.random.default_rng(3), 1)
+    fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, genome, keep_trajectory=True)
+    scene = evaluator.scene
+    states = np.vstack([scene.seated_state, outcome.trajectory[0]])
+    measures = realism.measure(scene, states, genome[0])
+    assert measures.impulse_bw == pytest.approx(fitness.impulse_bw[0])
+    assert measures.peak_knee_flexion_deg > 120  # the crouch start: knees at 135 degrees
+    assert measures.peak_hip_flexion_deg > 100
+    assert measures.tone_work_J > 0
+    assert measures.jitter_rad_s2 > 0
