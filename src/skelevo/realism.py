@@ -133,32 +133,32 @@ def measure(scene: Scene, states: np.ndarray, genome: np.ndarray) -> Realism:
     nstep = len(states)
     controls = scene.window_controls(np.atleast_2d(genome), min(nstep, scene.window_steps))[0, :, : model.nu]
     layout = built.sensors
+    sole_sites = [model.site(f"{foot}:sole{k}").id for foot in skeleton.feet for k in range(4)]
     data = mujoco.MjData(model)
-    soles = np.empty((nstep, layout.n_feet, 4, 3))
+    soles = np.empty((nstep, len(sole_sites), 3))
     com = np.empty(nstep)
     trunk = np.empty(nstep)
-    power = np.empty(nstep)
     checked, excluded = overlap_pairs(scene)
     deepest, deepest_pair = 0.0, None
     fromto = np.zeros(6)
     root, neck = built.body_ids[0], model.body(skeleton.head).id
     for t in range(nstep):
-        data.qpos[:], data.qvel[:] = qpos[t], qvel[t]
-        data.ctrl[:] = controls[t] if t < len(controls) else scene.standing_ctrl
-        mujoco.mj_forward(model, data)
-        soles[t] = data.sensordata[layout.soles].reshape(layout.n_feet, 4, 3)
-        com[t] = data.sensordata[layout.com][2]
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        soles[t] = data.site_xpos[sole_sites]
+        com[t] = data.subtree_com[root, 2]
         line = data.xpos[neck] - data.xpos[root]
         forward = data.xmat[root].reshape(3, 3)[:, 0]
         lean = line[:2] @ (forward[:2] / max(np.linalg.norm(forward[:2]), 1e-9))
         trunk[t] = math.degrees(math.atan2(lean, line[2]))
-        joint_speed = data.actuator_velocity
-        power[t] = np.abs(data.actuator_force * joint_speed).sum()
         if t % OVERLAP_EVERY == 0:
             for a, b in checked:
                 d = mujoco.mj_geomDistance(model, data, a, b, 0.0, fromto)
                 if d < -deepest:
                     deepest, deepest_pair = -d, (a, b)
+    soles = soles.reshape(nstep, layout.n_feet, 4, 3)
+    power = _tone_power(scene, qpos, qvel, controls)
 
     slide, steps, step_lengths = _foot_travel(soles)
     final = com[-1]
@@ -190,6 +190,20 @@ def measure(scene: Scene, states: np.ndarray, genome: np.ndarray) -> Realism:
         impulse_bw=float(scene.config.forces.chi * np.sum(genome) / weight),
         excluded_pairs=sorted({tuple(sorted((bone(a), bone(b)))) for a, b in excluded}, key=str),
     )
+
+
+def _tone_power(scene: Scene, qpos: np.ndarray, qvel: np.ndarray, controls: np.ndarray) -> np.ndarray:
+    """Returns the joint drives' mechanical power |torque x joint speed| summed over the
+    drives at every step, W (nstep,). The drives are position servos: torque =
+    kp (target - q) - kv qdot, clamped to the joint's strength, as MuJoCo computes it."""
+    model = scene.model
+    targets = np.vstack([controls, np.tile(scene.standing_ctrl, (max(0, len(qpos) - len(controls)), 1))])
+    q = qpos[:, scene.built.actuator_of_qpos]
+    dof = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    speed = qvel[:, dof]
+    torque = model.actuator_gainprm[:, 0] * targets + model.actuator_biasprm[:, 1] * q + model.actuator_biasprm[:, 2] * speed
+    torque = np.clip(torque, model.actuator_forcerange[:, 0], model.actuator_forcerange[:, 1])
+    return np.abs(torque * speed).sum(axis=1)
 
 
 def _foot_travel(soles: np.ndarray) -> tuple[list[float], int, list[float]]:
