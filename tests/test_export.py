@@ -15,10 +15,10 @@ from conftest import require_tool
 
 from skelevo.cli import main
 from skelevo.config import load_config
-from skelevo.export.bvh import ORDERS, euler_angles
-from skelevo.export.pose_track import TO_Y_UP, quat_to_matrix
+from skelevo.exports.bvh import ORDERS, euler_angles
+from skelevo.exports.pose_track import TO_Y_UP, quat_to_matrix
 from skelevo.model import build_model
-from skelevo.replay import frames_at, replay
+from skelevo.motion import frames_at, replay
 from skelevo.skeleton import load_skeleton
 
 ROOT = Path(__file__).resolve().parent.parent

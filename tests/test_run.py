@@ -7,7 +7,7 @@ import pytest
 from skelevo.cli import main
 from skelevo.config import load_config
 from skelevo.model import build_model
-from skelevo.replay import replay
+from skelevo.motion import replay
 from skelevo.skeleton import load_skeleton
 
 

@@ -36,8 +36,8 @@ import numpy as np
 
 from skelevo.config import Config
 from skelevo.evaluator import Evaluator, evaluate
-from skelevo.evolution import evolve
-from skelevo.optimizers import PER_SKELETON, make_optimizer
+from skelevo.experiment import evolve
+from skelevo.optimizers import PER_SKELETON
 from skelevo.results import skeleton_record, wilson_interval
 
 # What the paper reports (§V-VI) for its experiment, UE4/PhysX, 10 skeletons.
@@ -58,11 +58,12 @@ def reproduce_one(config: Config, seed: int, threads: int) -> dict:
     """Returns the summary of one run of ``config`` with ``seed``: success, iterations,
     evaluations, whether the first iteration had a standing skeleton, wall time (s,
     scene building included), simulated steps. A top-level function, so that a cluster
-    backend can ship it to workers."""
+    backend can ship it to workers. The evolution of ``skelevo.run``, without its run
+    directory: no checkpoint, record or exports to write."""
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
     with Evaluator(config, threads=threads) as evaluator:
-        result = evolve(evaluator, make_optimizer(evaluator.plan, config.evolution, np.random.default_rng(seed)))
+        result = evolve(evaluator, config)
         steps = evaluator.simulator.steps_simulated
         timestep = evaluator.scene.timestep
     wall = time.perf_counter() - started

@@ -458,11 +458,11 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     try:
         task_document, task_source = load_task(names["task"])
     except ConfigError as exc:  # named where the choice was made: the command line or the file
-        raise ConfigError(f"{'--task' if task else f'{source}: task'}: {exc}") from None
+        raise (ConfigError(str(exc), field="task") if task else ConfigError(f"{source}: task: {exc}")) from None
     try:
         load_skeleton(names["skeleton"])
     except ConfigError as exc:
-        raise ConfigError(f"{'--skeleton' if skeleton else f'{source}: skeleton'}: {exc}") from None
+        raise (ConfigError(str(exc), field="skeleton") if skeleton else ConfigError(f"{source}: skeleton: {exc}")) from None
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
     config = with_overrides(config, common, task_source)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")

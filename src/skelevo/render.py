@@ -36,7 +36,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, replay_run
+from skelevo.record import IterationRecord
+from skelevo.motion import RunMotions, replay_run
 from skelevo.results import write_atomic
 from skelevo.simulation import Scene
 
@@ -88,12 +89,12 @@ def skeleton_offset(k: int, population: int) -> np.ndarray:
     return np.array([0.0, (k - (population - 1) / 2) * SPACING, 0.0])
 
 
-def colours(row: dict) -> list[tuple[float, float, float, float]]:
-    """Returns the colour of each skeleton of one history row (1-based indices)."""
-    out = [BLUE] * len(row["skeletons"])
-    for i in row["cloned"]:
-        out[i - 1] = GREEN
-    out[row["best"] - 1] = RED
+def colours(row: IterationRecord) -> list[tuple[float, float, float, float]]:
+    """Returns the colour of each skeleton of one iteration."""
+    out = [BLUE] * len(row.members)
+    for i in row.cloned:
+        out[i] = GREEN
+    out[row.best] = RED
     return out
 
 
@@ -231,7 +232,7 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
+def annotate(picture: np.ndarray, row: IterationRecord, iterations: int) -> np.ndarray:
     """Returns the picture with the iteration, how many stand, a legend of the colours and
     each skeleton's number under it."""
     from PIL import Image, ImageDraw
@@ -239,12 +240,12 @@ def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
     image = Image.fromarray(picture)
     draw = ImageDraw.Draw(image)
     height, width = picture.shape[:2]
-    n = len(row["skeletons"])
+    n = len(row.members)
     size = max(9, round(height * 0.065))  # the text fits above the head boxes
     font = _font(size)
     margin = size // 2
-    standing = sum(bool(s) for s in row["standing"])
-    draw.text((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", fill=(20, 20, 20), font=font)
+    standing = int(row.standing.sum())
+    draw.text((margin, margin // 2), f"iteration {row.iteration} of {iterations}", fill=(20, 20, 20), font=font)
     draw.text((width // 3, margin // 2), f"standing {standing}/{n}", fill=(20, 20, 20), font=font)
     x = width - margin
     for text, rgba in reversed([("best", RED), ("cloned + mutated", GREEN), ("elite", BLUE)]):

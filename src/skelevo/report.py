@@ -18,28 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
-from skelevo.replay import load_result
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 
 EXPORTS = {"best.bvh": "BVH motion of the best skeleton", "best.glb": "glTF (binary) of the best skeleton"}
 
 
-def _psi_values(values: list) -> np.ndarray:
-    """Returns the values as floats, None (a diverged skeleton in result.json) as inf."""
-    return np.array([math.inf if v is None else v for v in values], dtype=float)
-
-
-def fitness_plot(history: list[dict]) -> bytes:
+def fitness_plot(history: tuple[IterationRecord, ...]) -> bytes:
     """Returns the PNG of best and median Psi (m) per iteration above how many stand."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    iterations = [row["iteration"] for row in history]
-    fitness = [_psi_values(row["fitness"]) for row in history]
+    iterations = [row.iteration for row in history]
+    fitness = [row.fitness for row in history]
     best = [f.min() for f in fitness]
     median = [float(np.median(f)) for f in fitness]
-    standing = [sum(bool(s) for s in row["standing"]) for row in history]
-    population = len(history[0]["standing"])
+    standing = [int(row.standing.sum()) for row in history]
+    population = len(history[0].members)
 
     figure = Figure(figsize=(7.0, 4.6), dpi=100, layout="constrained")
     FigureCanvasAgg(figure)
@@ -65,7 +60,7 @@ def fitness_plot(history: list[dict]) -> bytes:
 def write_fitness_plot(run_dir: Path) -> Path:
     """Writes fitness.png into a finished run directory; returns its path."""
     path = Path(run_dir) / "fitness.png"
-    write_atomic(path, fitness_plot(load_result(run_dir)["history"]))
+    write_atomic(path, fitness_plot(RunRecord.load(run_dir).history))
     return path
 
 
@@ -73,46 +68,45 @@ def _data_uri(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def _indices(indices: list[int]) -> str:
-    return ", ".join(str(i) for i in indices) or "–"
+def _numbers(indices: tuple[int, ...]) -> str:
+    return ", ".join(str(i + 1) for i in indices) or "–"  # as the paper numbers skeletons, from 1
 
 
-def _psi(value) -> str:
-    return "∞ (diverged)" if value is None else f"{value:.4f}"
+def _psi(value: float) -> str:
+    return f"{value:.4f}" if math.isfinite(value) else "∞ (diverged)"
 
 
 def report_html(run_dir: Path) -> str:
     """Returns the report page of a finished run directory (which holds result.json and
     config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports)."""
     run_dir = Path(run_dir)
-    result = load_result(run_dir)
-    history = result["history"]
-    population = result["population_size"]
+    result = RunRecord.load(run_dir)
+    population = result.population
     e = html.escape
     rows = "\n".join(
         "<tr><td>{}</td><td class=best>{}</td><td class=cloned>{}</td><td class=elite>{}</td>"
         "<td>{}</td><td>{}/{}</td></tr>".format(
-            row["iteration"],
-            row["best"],
-            _indices(row["cloned"]),
-            _indices(row["elite"]),
-            _psi(row["fitness"][row["best"] - 1]),
-            sum(bool(s) for s in row["standing"]),
+            row.iteration,
+            row.best + 1,
+            _numbers(row.cloned),
+            _numbers(row.elite),
+            _psi(row.best_member.fitness),
+            int(row.standing.sum()),
             population,
         )
-        for row in history
+        for row in result.history
     )
     verdict = (
-        f"every skeleton stands after {result['iterations']} iterations"
-        if result["success"]
-        else f"{result.get('standing_at_end', '?')} of {population} stand after {result['iterations']} iterations"
+        f"every skeleton stands after {result.iterations} iterations"
+        if result.success
+        else f"{result.standing_at_end} of {population} stand after {result.iterations} iterations"
     )
-    wall = result.get("timings", {}).get("wall_s")
+    wall = result.timings.get("wall_s")
     facts = [
-        f"seed {result['seed']}",
+        f"seed {result.seed}",
         f"{population} skeletons",
-        f"active bones {', '.join(str(b) for b in result.get('active_bones', []))}",
-        f"{result['evaluations']} evaluations",
+        f"active bones {', '.join(str(b) for b in result.active_bones)}",
+        f"{result.evaluations} evaluations",
     ] + ([f"{wall:.1f} s"] if wall is not None else [])
 
     def figure(name: str, alt: str, caption: str) -> str:

@@ -26,6 +26,7 @@ from skelevo.errors import ConfigError
 from skelevo.evolution import EvolutionResult
 from skelevo.impulses import ImpulsePlan
 from skelevo.optimizers import Iteration
+from skelevo.record import IterationRecord
 
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
@@ -81,20 +82,21 @@ def _umask() -> int:
     return mask
 
 
-def check_writable_file(path: Path) -> None:
-    """Raises ConfigError unless a file can be written at path (before any long work)."""
+def check_writable_file(path: Path, field: str = "out") -> None:
+    """Raises ConfigError (about ``field``) unless a file can be written at path (before
+    any long work)."""
     path = Path(path)
     if path.is_dir():
-        raise ConfigError(f"--out {path}: is a directory, expected a file name")
+        raise ConfigError("is a directory, expected a file name", field=field, value=path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
-        raise ConfigError(f"--out {path}: directory {parent} does not exist")
+        raise ConfigError(f"directory {parent} does not exist", field=field, value=path)
     if not os.access(parent, os.W_OK):
-        raise ConfigError(f"--out {path}: directory {parent} is not writable")
+        raise ConfigError(f"directory {parent} is not writable", field=field, value=path)
 
 
 def write_json(path: Path, obj: Any) -> None:
-    write_atomic(path, (json.dumps(_jsonable(obj), indent=1) + "\n").encode())
+    write_atomic(path, (json.dumps(jsonable(obj), indent=1) + "\n").encode())
 
 
 def write_npy(path: Path, array: np.ndarray) -> None:
@@ -103,13 +105,15 @@ def write_npy(path: Path, array: np.ndarray) -> None:
     write_atomic(path, buffer.getvalue())
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """Returns value with arrays as lists and numpy scalars as Python's; non-finite floats
+    as None (JSON has no inf)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, (np.integer,)):
@@ -200,14 +204,14 @@ def _indices(indices: list[int]) -> str:
     return text if len(text) <= 28 else text[:25] + "..."
 
 
-def print_row(row: Iteration, out: TextIO) -> None:
+def print_row(row: IterationRecord, out: TextIO) -> None:
     """Prints one row of the live iteration table (Table II, plus best Psi, how many stand,
     and how many of this iteration's simulations diverged)."""
-    best_psi = row.fitness[row.best]
+    best_psi = row.best_member.fitness
     psi_text = f"{best_psi:9.4f}" if math.isfinite(best_psi) else f"{'inf':>9}"
     print(
         f"{row.iteration:>4}  {row.best + 1:>4}  {_indices(row.cloned):<28}  {_indices(row.elite):<28}  "
-        f"{psi_text}  {int(row.standing.sum()):>4}/{len(row.standing):<3}  {row.diverged:>8}",
+        f"{psi_text}  {int(row.standing.sum()):>4}/{len(row.members):<3}  {row.diverged:>8}",
         file=out,
         flush=True,
     )

@@ -51,17 +51,18 @@ def stored_config(run_dir: Path, threads: int | None = None) -> Config:
     if not path.is_file():
         raise ConfigError(f"{run_dir}: not a run directory (no config.toml)")
     config = load_config(path)
-    return config if threads is None else with_overrides(config, {"threads": threads}, "--threads")
+    return config if threads is None else with_overrides(config, {"threads": threads}, "threads")
 
 
 def choose(out: Path, config: Config, force: bool) -> bool:
     """Returns whether ``out`` holds a run of ``config`` to resume (False: start afresh).
 
-    Raises ConfigError if ``out`` is a file, or a non-empty directory that is not a run
-    of the same config (unless ``force``: then the old run's progress is discarded).
+    Raises ConfigError (field "out") if ``out`` is a file, or a non-empty directory that
+    is not a run of the same config (unless ``force``: then the old run's progress is
+    discarded).
     """
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
+        raise ConfigError("exists and is not a directory", field="out", value=out)
     if not out.is_dir() or not _entries(out):
         return False
     if (out / "config.toml").is_file():
@@ -77,12 +78,18 @@ def choose(out: Path, config: Config, force: bool) -> bool:
                 return True
             if not force:
                 raise ConfigError(
-                    f"--out {out}: holds a run of another config ({difference} differs); "
-                    "use another directory, or --force to start afresh there"
+                    f"holds a run of another config ({difference} differs); "
+                    "use another directory, or {force} to start afresh there",
+                    field="out",
+                    value=out,
+                    mentions=("force",),
                 )
     if not force:
         raise ConfigError(
-            f"--out {out}: directory is not empty and holds no run to resume (use --force to write into it)"
+            "directory is not empty and holds no run to resume (use {force} to write into it)",
+            field="out",
+            value=out,
+            mentions=("force",),
         )
     for pattern in OUTPUTS:  # what a fresh run must not mistake for its own
         for path in out.glob(pattern):
@@ -128,8 +135,3 @@ def interrupts_as_keyboard_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-def resume_hint(out: Path) -> str:
-    """Returns the command that continues the run in ``out``."""
-    return f"skelevo run --resume {out}"

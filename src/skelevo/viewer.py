@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from skelevo.errors import ConfigError
-from skelevo.replay import frames_at, replay_skeletons
+from skelevo.motion import frames_at, replay_members
 
 FPS = 60.0  # frames per second of the playback, in real time
 
@@ -43,16 +43,16 @@ def check_display() -> None:
         glfw.ERROR_REPORTING = reporting
 
 
-def view(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> None:
-    """Plays one skeleton's whole motion (lying, seated, rising, standing; default the best
-    of the last iteration) with its boxes B1-B3 until the window is closed."""
+def view(run_dir: Path, member: int | None = None, iteration: int | None = None) -> None:
+    """Plays one member's whole motion (lying, seated, rising, standing; 1-based, default
+    the best of the last iteration) with its boxes B1-B3 until the window is closed."""
     check_display()
     import mujoco
     import mujoco.viewer
 
     from skelevo.render import BOX_RGBA, add_box
 
-    replayed = replay_skeletons(run_dir, [skeleton], iteration)
+    replayed = replay_members(run_dir, [member], iteration)
     frames = frames_at(replayed.motions[0], FPS)
     model, goal = replayed.scene.model, replayed.goal
     data = mujoco.MjData(model)

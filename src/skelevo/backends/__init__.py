@@ -30,16 +30,16 @@ def open_evaluator(
     BackendError when one is given for another backend or is out of range.
     """
     if backend not in BACKENDS:
-        raise BackendError(f"--backend: expected one of {', '.join(BACKENDS)}, found {backend!r}")
-    ray_options = {"--address": address, "--workers": workers, "--batch-size": batch_size}
+        raise BackendError(f"expected one of {', '.join(BACKENDS)}, found {backend!r}", field="backend")
+    ray_options = {"address": address, "workers": workers, "batch_size": batch_size}
     if backend != "ray":
         given = [name for name, value in ray_options.items() if value is not None]
         if given:
-            raise BackendError(f"{given[0]} needs --backend ray")
+            raise BackendError("needs {backend} ray", field=given[0], mentions=("backend",))
         return Evaluator(config)
-    for name in ("--workers", "--batch-size"):
+    for name in ("workers", "batch_size"):
         if ray_options[name] is not None and ray_options[name] < 1:
-            raise BackendError(f"{name}: expected a number >= 1, found {ray_options[name]}")
+            raise BackendError(f"expected a number >= 1, found {ray_options[name]}", field=name)
     from skelevo.backends.ray import RayEvaluator
 
     return RayEvaluator(config, address=address, workers=workers, batch_size=batch_size)

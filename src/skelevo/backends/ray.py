@@ -89,11 +89,13 @@ def _check_reachable(address: str) -> None:
         return  # ray looks for a cluster started on this machine and says if there is none
     host, _, port = address.split("://")[-1].rpartition(":")
     if not host or not port.isdigit():
-        raise BackendError(f"--address: expected auto or HOST:PORT, found {address!r}")
+        raise BackendError(f"expected auto or HOST:PORT, found {address!r}", field="address")
     try:
         socket.create_connection((host, int(port)), timeout=5).close()
     except OSError as exc:
-        raise BackendError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc})") from None
+        raise BackendError(
+            f"no Ray cluster answers there ({exc.strerror or exc})", field="address", value=address
+        ) from None
 
 
 @contextmanager
@@ -122,7 +124,7 @@ def connection(address: str | None = None, cpus: int | None = None) -> Iterator[
         try:
             ray.init(address=address, logging_level=logging.WARNING)
         except ConnectionError as exc:
-            raise BackendError(f"--address {address}: {exc}") from None
+            raise BackendError(str(exc), field="address", value=address) from None
     try:
         yield ray
     finally:
@@ -174,7 +176,7 @@ class RayEvaluator:
             cpus = int(ray.cluster_resources().get("CPU", 0))
             count = workers or cpus
             if count > cpus:
-                raise BackendError(f"--workers {count}: the Ray cluster has {cpus} CPUs")
+                raise BackendError(f"the Ray cluster has {cpus} CPUs", field="workers", value=count)
             actor = ray.remote(num_cpus=1, max_restarts=RETRIES, max_task_retries=RETRIES)(SceneWorker)
             text = skeleton_text(config.skeleton)
             self._workers = [actor.remote(config, text) for _ in range(count)]

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skelevo import __version__
-from skelevo.export.pose_track import TO_Y_UP, PoseTrack
+from skelevo.exports.pose_track import TO_Y_UP, PoseTrack
 from skelevo.skeleton import Geom, Skeleton
 
 FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5121, 5123, 5125

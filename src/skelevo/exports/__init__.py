@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from skelevo.errors import ConfigError
-from skelevo.export.bvh import bvh_text
-from skelevo.export.gltf import Actor, glb_bytes
-from skelevo.export.pose_track import PoseTrack, pose_track
-from skelevo.replay import frames_at, load_result, replay_skeletons
+from skelevo.exports.bvh import bvh_text
+from skelevo.exports.gltf import Actor, glb_bytes
+from skelevo.exports.pose_track import PoseTrack, pose_track
+from skelevo.record import RunRecord
+from skelevo.motion import frames_at, replay_members
 from skelevo.results import write_atomic
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
@@ -34,24 +35,25 @@ class Export:
     seconds: float
 
 
-def motion_tracks(run_dir: Path, skeletons: list[int | None], iteration: int | None = None, fps: int = 30):
-    """Returns ([(pose track, motion) per skeleton], the skeleton's bones) of some
-    skeletons (1-based; None: the best) at an iteration (1-based; default the last) of a
-    finished run, replayed in one batch."""
+def motion_tracks(run_dir: Path, members: list[int | None], iteration: int | None = None, fps: int = 30):
+    """Returns ([(pose track, motion) per member], the skeleton's bones) of some members
+    of the population (1-based; None: the best) at an iteration (1-based; default the
+    last) of a finished run, replayed in one batch."""
     if fps not in FRAME_RATES:
-        raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
-    replayed = replay_skeletons(run_dir, skeletons, iteration)
+        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    replayed = replay_members(run_dir, members, iteration)
     built = replayed.scene.built
     return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
 
 
 def export_motion(
-    run_dir: Path, skeleton: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
+    run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
 ) -> Export:
-    """Writes <name>.bvh and <name>.glb of one skeleton's motion into run_dir."""
+    """Writes <name>.bvh and <name>.glb of one member's motion (1-based; default the
+    best) at an iteration (1-based; default the last) into run_dir."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    [(track, motion)], bones = motion_tracks(run_dir, [skeleton], iteration, fps)
+    [(track, motion)], bones = motion_tracks(run_dir, [member], iteration, fps)
     files = {
         run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
         run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),
@@ -73,9 +75,9 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     along X, all in one animation."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    history = load_result(run_dir)["history"]
-    iteration = len(history) if iteration is None else iteration
-    n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
+    record = RunRecord.load(run_dir)
+    iteration = record.iteration(iteration).iteration
+    n = record.population
     tracks, bones = motion_tracks(run_dir, list(range(1, n + 1)), iteration, fps)
     actors = [
         Actor(track, bones, prefix=f"{i + 1}:", shift=((i - (n - 1) / 2) * spacing, 0.0, 0.0))  # left is +X

@@ -1,14 +1,14 @@
 """Replaying a skeleton's motion exactly from a run directory.
 
 A run directory holds the config used (``config.toml``), the seated start state
-(``seated_state.npy``) and every skeleton's forces (``result.json``). The simulation is
+(``seated_state.npy``) and every skeleton's forces (``result.json``, read as a
+``skelevo.record.RunRecord``). The simulation is
 deterministic and independent of batch and thread, so simulating the same forces from
 the same state gives the same motion, bit for bit (same MuJoCo version and machine).
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +19,7 @@ from skelevo.config import Config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.fitness import Goal
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.rundir import stored_config
 from skelevo.simulation import Scene
 
@@ -39,17 +40,6 @@ class Motion:
     standing: bool
 
 
-def load_result(run_dir: Path) -> dict:
-    """Returns result.json of a run directory, or raises ConfigError saying what is wrong."""
-    path = Path(run_dir) / "result.json"
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{run_dir}: no result.json (not a finished run directory)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read ({exc})") from None
-
-
 def run_config(run_dir: Path) -> Config:
     """Returns the config a run used, with the skeleton file stored beside it (the
     skeleton as it was when the run was made)."""
@@ -59,12 +49,12 @@ def run_config(run_dir: Path) -> Config:
     return config
 
 
-def open_run(run_dir: Path, threads: int | None = 1) -> tuple[dict, Evaluator]:
-    """Returns result.json of a finished run and an evaluator of its config and skeleton
+def open_run(run_dir: Path, threads: int | None = 1) -> tuple[RunRecord, Evaluator]:
+    """Returns the record of a finished run and an evaluator of its config and skeleton
     (threads: None for the config's), checked to start from the run's stored seated
     state. The caller closes the evaluator."""
     run_dir = Path(run_dir)
-    result = load_result(run_dir)
+    result = RunRecord.load(run_dir)
     config = run_config(run_dir)
     try:
         stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
@@ -78,8 +68,7 @@ def open_run(run_dir: Path, threads: int | None = 1) -> tuple[dict, Evaluator]:
     return result, evaluator
 
 
-def _run_forces(run_dir: Path, record: dict, size: int) -> np.ndarray:
-    forces = np.array(record["forces_Ns"], dtype=float)
+def _run_forces(run_dir: Path, forces: np.ndarray, size: int) -> np.ndarray:
     if forces.shape != (size,):
         n = forces.shape[-1] if forces.ndim else 0
         raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
@@ -95,23 +84,16 @@ class Replayed:
     goal: Goal
 
 
-def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None) -> Replayed:
-    """Returns the motions of some skeletons (1-based; None: the best) at an iteration
+def replay_members(run_dir: Path, members: Sequence[int | None], iteration: int | None = None) -> Replayed:
+    """Returns the motions of some members (1-based; None: the best) at an iteration
     (1-based; default the last) of a finished run, simulated in one batch."""
     run_dir = Path(run_dir)
-    history = load_result(run_dir)["history"]
-    iteration = len(history) if iteration is None else iteration
-    if not 1 <= iteration <= len(history):
-        raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
-    row = history[iteration - 1]
-    indices = [row["best"] if skeleton is None else skeleton for skeleton in skeletons]
-    for index in indices:
-        if not 1 <= index <= len(row["skeletons"]):
-            raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
+    record = RunRecord.load(run_dir)
+    chosen = [record.member(number, iteration) for number in members]  # bad numbers fail before any work
     _, evaluator = open_run(run_dir)
     with evaluator:
         scene = evaluator.scene
-        forces = np.array([_run_forces(run_dir, row["skeletons"][i - 1], scene.plan.size) for i in indices])
+        forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
         fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
     nq = scene.model.nq
     motions = [
@@ -123,15 +105,15 @@ def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: 
             fitness=float(fitness.psi[j]),
             standing=bool(fitness.standing[j]),
         )
-        for j in range(len(indices))
+        for j in range(len(chosen))
     ]
     return Replayed(motions, scene, evaluator.goal)
 
 
-def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
-    """Returns the motion of one skeleton (1-based; default the best) at an iteration
+def replay(run_dir: Path, member: int | None = None, iteration: int | None = None) -> Motion:
+    """Returns the motion of one member (1-based; default the best) at an iteration
     (1-based; default the last) of a finished run."""
-    return replay_skeletons(run_dir, [skeleton], iteration).motions[0]
+    return replay_members(run_dir, [member], iteration).motions[0]
 
 
 def frames_at(motion: Motion, fps: float) -> np.ndarray:
@@ -150,10 +132,10 @@ class RunMotions:
     motions: one (frames x nq) qpos array per distinct genome of the run: the seated
     start, the rise until the skeleton came to rest, then its final pose as last frame.
     motion_of: (iterations x population) index into motions of each skeleton (0-based).
-    history: result.json's history, whose skeleton indices are 1-based.
+    history: the run's iterations (indices 0-based, see ``skelevo.record``).
     """
 
-    history: list[dict]
+    history: tuple[IterationRecord, ...]
     scene: Scene
     goal: Goal
     fps: float
@@ -172,14 +154,14 @@ def replay_run(run_dir: Path, fps: float, threads: int | None = None, batch: int
         genomes: list[np.ndarray] = []
         recorded: list[float] = []
         motion_of = []
-        for row in result["history"]:
+        for row in result.history:
             indices = []
-            for record in row["skeletons"]:
-                forces = _run_forces(run_dir, record, scene.plan.size)
+            for member in row.members:
+                forces = _run_forces(run_dir, member.forces, scene.plan.size)
                 if forces.tobytes() not in distinct:
                     distinct[forces.tobytes()] = len(genomes)
                     genomes.append(forces)
-                    recorded.append(np.inf if record["fitness"] is None else record["fitness"])
+                    recorded.append(member.fitness)
                 indices.append(distinct[forces.tobytes()])
             motion_of.append(indices)
         motions = []
@@ -190,7 +172,7 @@ def replay_run(run_dir: Path, fps: float, threads: int | None = None, batch: int
                 raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
             for trajectory, settled in zip(outcome.trajectory, outcome.settled, strict=True):
                 motions.append(_rise_frames(scene, trajectory, bool(settled), fps))
-    return RunMotions(result["history"], scene, evaluator.goal, fps, motions, np.array(motion_of))
+    return RunMotions(result.history, scene, evaluator.goal, fps, motions, np.array(motion_of))
 
 
 def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float) -> np.ndarray:

@@ -19,7 +19,7 @@ import itertools
 
 import numpy as np
 
-from skelevo.export.pose_track import TO_Y_UP, PoseTrack, quat_to_matrix
+from skelevo.exports.pose_track import TO_Y_UP, PoseTrack, quat_to_matrix
 from skelevo.skeleton import Geom, Skeleton
 
 AXES = "XYZ"

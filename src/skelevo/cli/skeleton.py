@@ -1,0 +1,49 @@
+"""``skelevo skeleton``: write a skeleton file for a body (de Leva), or list the shipped ones."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from skelevo.errors import ConfigError
+
+EXIT_OK = 0
+
+
+def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
+    sk = sub.add_parser("skeleton", help="write a skeleton file for a body (de Leva), or list the shipped ones")
+    sk.add_argument("--list", action="store_true", help="list the shipped skeletons")
+    sk.add_argument("--stature", type=float, help="m")
+    sk.add_argument("--mass", type=float, help="kg")
+    sk.add_argument("--sex", choices=["male", "female"])
+    sk.add_argument("--neck", action="store_true", help="split the head into a Neck and a Head bone")
+    sk.add_argument("--name", help="the skeleton's name (default: from sex, stature and mass)")
+    sk.add_argument("--out", help=".skeleton.toml file to write")
+    sk.set_defaults(handler=execute)
+
+
+def execute(args: argparse.Namespace, argv: list[str]) -> int:
+    from skelevo.anthropometry import generate, to_toml
+    from skelevo.results import check_writable_file, write_atomic
+    from skelevo.skeleton import load_skeleton, parse_skeleton, shipped_skeletons
+
+    if args.list:
+        for name in shipped_skeletons():
+            sk = load_skeleton(name)
+            print(f"{name}: {sk.sex}, {sk.stature:g} m, {sk.mass:g} kg, {len(sk.bones)} bones, {len(sk.joints)} joints")
+        return EXIT_OK
+    given = {"stature": args.stature, "mass": args.mass, "sex": args.sex, "out": args.out}
+    missing = [f"--{key}" for key, value in given.items() if value is None]
+    if missing:
+        raise ConfigError(f"skelevo skeleton: needs {', '.join(missing)} (or --list)")
+    try:
+        document = generate(args.stature, args.mass, args.sex, name=args.name, neck=args.neck)
+    except ValueError as exc:
+        raise ConfigError(f"skelevo skeleton: {exc}") from None
+    out = Path(args.out)
+    check_writable_file(out)
+    text = to_toml(document)
+    sk = parse_skeleton(text, str(out))  # every check of a skeleton file holds before it is written
+    write_atomic(out, text.encode())
+    print(f"skelevo: wrote {out}: {sk.name}, {sk.mass:g} kg, {len(sk.bones)} bones")
+    return EXIT_OK
