@@ -12,8 +12,8 @@ from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
-from skelevo.render import NoOpenGL, probe_gl
 from skelevo.motion import replay_run
+from skelevo.render import NoOpenGL, probe_gl
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 # Makes EGL find no driver at all, as on a machine without the Debian packages: the real

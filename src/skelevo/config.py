@@ -462,7 +462,8 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     try:
         load_skeleton(names["skeleton"])
     except ConfigError as exc:
-        raise (ConfigError(str(exc), field="skeleton") if skeleton else ConfigError(f"{source}: skeleton: {exc}")) from None
+        named = ConfigError(str(exc), field="skeleton") if skeleton else ConfigError(f"{source}: skeleton: {exc}")
+        raise named from None
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
     config = with_overrides(config, common, task_source)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")

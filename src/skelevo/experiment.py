@@ -35,8 +35,8 @@ if TYPE_CHECKING:  # heavy (MuJoCo): imported when used
     from skelevo.evolution import EvolutionResult
     from skelevo.exports import Export
     from skelevo.fitness import Fitness
-    from skelevo.optimizers import Optimizer
     from skelevo.motion import Motion
+    from skelevo.optimizers import Optimizer
 
 BONE_SCREEN = "bone_screen.json"  # what the bone screen chose and spent, in the run directory
 _SECTIONS = ("physics", "poses", "tone", "forces", "fitness", "scene", "evolution")
@@ -265,7 +265,8 @@ def run(
         warn(text)
 
     if resume is not None:
-        given = [name for name, on in (("config", config is not None), ("out", out is not None), ("force", force)) if on]
+        chosen = {"config": config is not None, "out": out is not None, "force": force}
+        given = [name for name, on in chosen.items() if on]
         if given:
             names = ", ".join("{" + name + "}" for name in given)
             raise ConfigError(f"the run keeps its own config; leave out {names}", field="resume", mentions=given)
@@ -428,7 +429,8 @@ def render_video(
 
 def write_report(directory: str | Path, *, on_message: Say = _quiet) -> Path:
     """Writes fitness.png and report.html of a finished run; returns the report's path."""
-    from skelevo.report import write_fitness_plot, write_report as write
+    from skelevo.report import write_fitness_plot
+    from skelevo.report import write_report as write
 
     directory = Path(directory)
     write_fitness_plot(directory)

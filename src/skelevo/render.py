@@ -36,8 +36,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.record import IterationRecord
 from skelevo.motion import RunMotions, replay_run
+from skelevo.record import IterationRecord
 from skelevo.results import write_atomic
 from skelevo.simulation import Scene
 

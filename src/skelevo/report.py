@@ -84,16 +84,9 @@ def report_html(run_dir: Path) -> str:
     population = result.population
     e = html.escape
     rows = "\n".join(
-        "<tr><td>{}</td><td class=best>{}</td><td class=cloned>{}</td><td class=elite>{}</td>"
-        "<td>{}</td><td>{}/{}</td></tr>".format(
-            row.iteration,
-            row.best + 1,
-            _numbers(row.cloned),
-            _numbers(row.elite),
-            _psi(row.best_member.fitness),
-            int(row.standing.sum()),
-            population,
-        )
+        f"<tr><td>{row.iteration}</td><td class=best>{row.best + 1}</td><td class=cloned>{_numbers(row.cloned)}</td>"
+        f"<td class=elite>{_numbers(row.elite)}</td><td>{_psi(row.best_member.fitness)}</td>"
+        f"<td>{int(row.standing.sum())}/{population}</td></tr>"
         for row in result.history
     )
     verdict = (

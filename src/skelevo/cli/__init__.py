@@ -22,7 +22,8 @@ COMMANDS = (run, config, task, skeleton, evaluate, replay, export, render, view,
 
 
 def _parser() -> options.Parser:
-    parser = options.Parser(prog="skelevo", description="Skeletons that learn to stand up by evolving impulsive forces.")
+    description = "Skeletons that learn to stand up by evolving impulsive forces."
+    parser = options.Parser(prog="skelevo", description=description)
     parser.add_argument("--version", action="version", version=f"skelevo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=options.Parser)
     parents = {

@@ -94,7 +94,7 @@ def member_flags() -> argparse.ArgumentParser:
     """RUN_DIR, --member N and --iteration N: one skeleton of a finished run's population."""
     parent = _parent()
     parent.add_argument("run_dir")
-    parent.add_argument("--member", type=non_negative_int, help="1-based, as the table numbers them (default: the best)")
+    parent.add_argument("--member", type=non_negative_int, help="1-based, as the table numbers (default: the best)")
     parent.add_argument("--skeleton", type=_deprecated_member, dest="skeleton_index", help=argparse.SUPPRESS)
     parent.add_argument("--iteration", type=non_negative_int, help="1-based (default: the last)")
     return parent

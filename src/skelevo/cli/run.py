@@ -51,7 +51,8 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
         "export": not args.no_export,
     }
     if args.resume:
-        given = [options.flag(key) for key in _STORED if getattr(args, key) is not None and getattr(args, key) is not False]
+        stored = {key: getattr(args, key) for key in _STORED}  # None or False: not given
+        given = [options.flag(key) for key, value in stored.items() if value is not None and value is not False]
         if given:
             raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
         config, source = None, None

@@ -17,8 +17,8 @@ from skelevo.errors import ConfigError
 from skelevo.exports.bvh import bvh_text
 from skelevo.exports.gltf import Actor, glb_bytes
 from skelevo.exports.pose_track import PoseTrack, pose_track
-from skelevo.record import RunRecord
 from skelevo.motion import frames_at, replay_members
+from skelevo.record import RunRecord
 from skelevo.results import write_atomic
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
