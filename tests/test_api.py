@@ -59,7 +59,7 @@ def test_the_record_numbers_members_from_one_and_indexes_them_from_zero(library_
         assert [row.members[i].number for i in row.cloned] == stored["cloned"]
         assert [row.members[i].number for i in row.elite] == stored["elite"]
         assert sorted([row.best, *row.cloned, *row.elite]) == list(range(raw["population_size"]))
-    assert record.member(raw["best"]["index"]) == record.best  # member() takes the table's numbers
+    assert record.member(raw["best"]["index"]) is record.best  # member() takes the table's numbers
     assert list(record.best.forces) == raw["best"]["forces_Ns"]
     assert record.member(1, iteration=1).number == 1
 
@@ -128,3 +128,14 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
     assert run.success and run.directory.is_dir() and not run.directory.is_absolute()
     assert (run.directory / "best.bvh").is_file() and (run.directory / "report.html").is_file()
     assert namespace["motion"].standing and f"True {run.iterations}" in capsys.readouterr().out
+
+
+def test_overrides_by_key_or_by_section_reach_the_same_config():
+    by_key = skelevo.load_config(seed=3, max_iterations=2, sigma=0.2, active_bones=["L-UpperLeg", "R-UpperLeg"])
+    mixed = skelevo.load_config(
+        seed=3, max_iterations=2, evolution={"sigma": 0.2}, forces={"active_bones": ["L-UpperLeg", "R-UpperLeg"]}
+    )
+    assert by_key == mixed and by_key.evolution.max_iterations == 2 and by_key.evolution.sigma == 0.2
+    with pytest.raises(skelevo.ConfigError) as error:
+        skelevo.load_config(sigmaa=0.2)
+    assert error.value.field == "sigmaa"

@@ -458,7 +458,8 @@ def load_config(path: str | Path | None = None, *, task: str | None = None, skel
     try:
         task_document, task_source = load_task(names["task"])
     except ConfigError as exc:  # named where the choice was made: the command line or the file
-        raise (ConfigError(str(exc), field="task") if task else ConfigError(f"{source}: task: {exc}")) from None
+        named = ConfigError(str(exc), field="task") if task else ConfigError(f"{source}: task: {exc}")
+        raise named from None
     try:
         load_skeleton(names["skeleton"])
     except ConfigError as exc:

@@ -83,7 +83,9 @@ def _nested(overrides: dict) -> dict:
             owners.setdefault(key, []).append(section)
     document: dict = {}
     for key, value in overrides.items():
-        if key in Config.model_fields:
+        if key in _SECTIONS and isinstance(value, dict):  # beside keys of it given by name
+            document[key] = {**document.get(key, {}), **value}
+        elif key in Config.model_fields:
             document[key] = value
         elif len(owners.get(key, ())) == 1:
             document.setdefault(owners[key][0], {})[key] = value
@@ -258,6 +260,8 @@ def run(
     went wrong without costing the run. source: how scene errors name the config
     (default: its file).
     """
+    from skelevo import rundir
+
     say, warn, warnings = on_message or _quiet, on_warning or _quiet, []
 
     def warning(text: str) -> None:
@@ -270,15 +274,11 @@ def run(
         if given:
             names = ", ".join("{" + name + "}" for name in given)
             raise ConfigError(f"the run keeps its own config; leave out {names}", field="resume", mentions=given)
-        from skelevo import rundir
-
         directory = Path(resume)
         config, resuming = rundir.stored_config(directory, threads), True
         source = source or str(directory / "config.toml")
         screen = None
     else:
-        from skelevo import rundir
-
         config, default_source = _resolve(config)
         source = source or default_source
         if threads is not None:
@@ -287,15 +287,15 @@ def run(
         directory = Path(out) if out is not None else default_directory(config)
         resuming = rundir.choose(directory, config, force)
     options = {"address": address, "workers": workers, "batch_size": batch_size}
-    result, record = _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
-    written = RunRecord.load(directory)
+    _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
+    done = RunRecord.load(directory)
     if export:
         _export_best(directory, warning)
-    verdict = "every skeleton stands" if written.success else f"{written.standing_at_end} of {written.population} stand"
-    diverged = f", {result.diverged} diverged" if result.diverged else ""
+    verdict = "every skeleton stands" if done.success else f"{done.standing_at_end} of {done.population} stand"
+    diverged = f", {done.diverged_evaluations} diverged" if done.diverged_evaluations else ""
     say(
-        f"{verdict} after {result.iterations} iterations, {result.evaluations} evaluations{diverged}, "
-        f"{record['timings']['wall_s']:.1f} s; wrote {directory / 'result.json'}"
+        f"{verdict} after {done.iterations} iterations, {done.evaluations} evaluations{diverged}, "
+        f"{done.timings['wall_s']:.1f} s; wrote {directory / 'result.json'}"
     )
     if render:
         from skelevo.render import FPS, WIDTH, NoOpenGL
@@ -307,7 +307,7 @@ def run(
         except Exception as exc:  # the run is written: a failed video must not cost it
             warning(f"warning: the video failed ({exc}); `skelevo render {directory}` retries")
     write_report(directory, on_message=say)
-    return Run(directory, written, tuple(warnings))
+    return Run(directory, done, tuple(warnings))
 
 
 def _evolve_in(
@@ -320,9 +320,9 @@ def _evolve_in(
     options: dict,
     say: Say,
     on_iteration: Callable[[IterationRecord], None] | None,
-) -> tuple[EvolutionResult, dict]:
+) -> None:
     """Evolves in the run directory, checkpointing each iteration, and writes
-    result.json; returns the evolution and the record written."""
+    result.json."""
     from skelevo import rundir
     from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
     from skelevo.evolution import replay
@@ -335,43 +335,43 @@ def _evolve_in(
             for row in rows:
                 on_iteration(IterationRecord.from_json(jsonable(iteration_record(row))))
 
-    try:
-        with rundir.interrupts_as_keyboard_interrupt(), open_evaluator(config, source, backend, **options) as evaluator:
-            scene = evaluator.scene  # bad bones or poses fail above, before any file
-            described = evaluator.describe()
-            optimizer = make_optimizer(evaluator, config)
-            checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
-            _make_dir(out)
-            rundir.start(out, config, scene.seated_state, resuming)
-            if screen:
-                write_json(out / BONE_SCREEN, screen)
-            elif (out / BONE_SCREEN).is_file():  # a resumed run whose bones were screened when it started
-                screen = json.loads((out / BONE_SCREEN).read_text())
-            earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+    with rundir.interrupts_as_keyboard_interrupt(), open_evaluator(config, source, backend, **options) as evaluator:
+        scene = evaluator.scene  # bad bones or poses fail above, before any file
+        described = evaluator.describe()
+        optimizer = make_optimizer(evaluator, config)
+        checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
+        _make_dir(out)
+        rundir.start(out, config, scene.seated_state, resuming)
+        if screen:
+            write_json(out / BONE_SCREEN, screen)
+        elif (out / BONE_SCREEN).is_file():  # a resumed run whose bones were screened when it started
+            screen = json.loads((out / BONE_SCREEN).read_text())
+        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
 
-            def timings() -> dict:
-                return {
-                    "wall_s": earlier["wall_s"] + time.perf_counter() - started,
-                    "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
-                    "resumes": earlier["resumes"] + 1,
-                }
+        def timings() -> dict:
+            return {
+                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+                "resumes": earlier["resumes"] + 1,
+            }
 
-            def on_step(so_far: EvolutionResult) -> None:
-                save_checkpoint(out, config, optimizer, so_far, timings())
-                tell(so_far.history[-1:])
+        def on_step(so_far: EvolutionResult) -> None:
+            save_checkpoint(out, config, optimizer, so_far, timings())
+            tell(so_far.history[-1:])
 
-            say(
-                f"{config.evolution.population} skeletons, seed {config.seed}, "
-                f"active bones {list(scene.plan.bones)}, run directory {out}"
-            )
+        say(
+            f"{config.evolution.population} skeletons, seed {config.seed}, "
+            f"active bones {list(scene.plan.bones)}, run directory {out}"
+        )
+        try:
             so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
             if checkpoint:
                 checkpoint.check_replay(optimizer, so_far)
                 say(f"resuming after iteration {so_far.iterations} ({out / CHECKPOINT})")
                 tell(so_far.history)
             result = evolve(evaluator, config, optimizer, so_far, on_step)
-    except KeyboardInterrupt:
-        raise RunInterrupted(out, saved_iteration(out)) from None
+        except KeyboardInterrupt:
+            raise RunInterrupted(out, saved_iteration(out)) from None
     record = result_record(
         config,
         scene.plan,
@@ -391,7 +391,6 @@ def _evolve_in(
         },
     )
     write_json(out / "result.json", record)
-    return result, record
 
 
 def _export_best(directory: Path, warning: Say) -> None:

@@ -22,7 +22,7 @@ from skelevo.errors import ConfigError
 RESULT = "result.json"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # equal only to itself: it holds arrays
 class Member:
     """One skeleton of the population at one iteration."""
 
@@ -37,7 +37,7 @@ class Member:
     total_impulse: float  # multiples of body weight x 1 s
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # equal only to itself: it holds arrays
 class IterationRecord:
     """One row of the iteration table (the paper's Table II) with every member."""
 
@@ -94,7 +94,7 @@ def _number(value) -> float:
     return math.nan if value is None else float(value)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # equal only to itself: it holds arrays
 class RunRecord:
     """What a finished run recorded in its directory's result.json."""
 
