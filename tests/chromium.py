@@ -11,6 +11,7 @@ import fcntl
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -61,6 +62,7 @@ class Page:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             preexec_fn=lambda: (os.dup2(commands_read, 3), os.dup2(answers_write, 4)),
+            start_new_session=True,  # its helper processes too can be stopped at once (close)
         )
         os.close(commands_read)
         os.close(answers_write)
@@ -75,7 +77,9 @@ class Page:
         self.wait_for("Page.loadEventFired")
 
     def close(self) -> None:
-        self._process.kill()
+        # The whole process group: a helper still writing into the profile would make its
+        # removal fail ("Directory not empty").
+        os.killpg(self._process.pid, signal.SIGKILL)
         self._process.wait()
         os.close(self._commands)
         os.close(self._answers)
