@@ -98,34 +98,45 @@ class Replayed:
 def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None) -> Replayed:
     """Returns the motions of some skeletons (1-based; None: the best) at an iteration
     (1-based; default the last) of a finished run, simulated in one batch."""
+    if iteration is None:
+        iteration = len(load_result(run_dir)["history"])
+    return replay_members(run_dir, [(iteration, skeleton) for skeleton in skeletons])
+
+
+def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]]) -> Replayed:
+    """Returns the motions of (iteration, skeleton) pairs of a finished run (both 1-based;
+    skeleton None: that iteration's best), simulated in one batch, each distinct genome
+    once (an elite is the same genome at every iteration it survives)."""
     run_dir = Path(run_dir)
     history = load_result(run_dir)["history"]
-    iteration = len(history) if iteration is None else iteration
-    if not 1 <= iteration <= len(history):
-        raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
-    row = history[iteration - 1]
-    indices = [row["best"] if skeleton is None else skeleton for skeleton in skeletons]
-    for index in indices:
+    records = []
+    for iteration, skeleton in members:
+        if not 1 <= iteration <= len(history):
+            raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
+        row = history[iteration - 1]
+        index = row["best"] if skeleton is None else skeleton
         if not 1 <= index <= len(row["skeletons"]):
             raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
+        records.append(row["skeletons"][index - 1])
     _, evaluator = open_run(run_dir)
     with evaluator:
         scene = evaluator.scene
-        forces = np.array([_run_forces(run_dir, row["skeletons"][i - 1], scene.plan.size) for i in indices])
-        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
+        forces = np.array([_run_forces(run_dir, record, scene.plan.size) for record in records])
+        distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, distinct, keep_trajectory=True)
     nq = scene.model.nq
     motions = [
         Motion(
             qpos=np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]]),
             rise_start=len(scene.script),
             timestep=scene.timestep,
-            forces=forces[j],
+            forces=distinct[j],
             fitness=float(fitness.psi[j]),
             standing=bool(fitness.standing[j]),
         )
-        for j in range(len(indices))
+        for j in range(len(distinct))
     ]
-    return Replayed(motions, scene, evaluator.goal)
+    return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
 
 
 def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:

@@ -4,7 +4,8 @@
 any iteration), takes its bone transforms at a fixed frame rate through
 ``mj_kinematics`` (``pose_track``), and writes ``best.bvh`` and ``best.glb`` into the
 run directory. Both are Y-up, in metres, the character facing +Z.
-``export_population(run_dir)`` writes a whole iteration side by side as one .glb.
+``export_population(run_dir)`` writes a whole iteration side by side as one .glb
+(``export_populations``: several iterations, each distinct genome simulated once).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
 from skelevo.export.gltf import Actor, glb_bytes
 from skelevo.export.pose_track import PoseTrack, pose_track
-from skelevo.replay import frames_at, load_result, replay_skeletons
+from skelevo.replay import frames_at, load_result, replay_members, replay_skeletons
 from skelevo.results import write_atomic
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
@@ -71,24 +72,56 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     """Writes population-<iteration>.glb: every skeleton of an iteration (default the
     last) side by side, skeleton 1 on the left seen from the front, spacing metres apart
     along X, all in one animation."""
+    if iteration is None:
+        iteration = len(load_result(run_dir)["history"])
+    return export_populations(run_dir, [iteration], fps, spacing)[0]
+
+
+def population_shift(k: int, population: int, spacing: float = 1.0) -> tuple[float, float, float]:
+    """Returns where skeleton k (0-based) of a population glb stands, Y-up metres: the row
+    along X centred on 0, skeleton 1 at -X (on the left seen from the front, +Z)."""
+    return ((k - (population - 1) / 2) * spacing, 0.0, 0.0)
+
+
+def export_populations(run_dir: Path, iterations: list[int], fps: int = 30, spacing: float = 1.0) -> list[Export]:
+    """Writes population-<i>.glb of each iteration i (1-based) as ``export_population``
+    does, simulating each distinct genome once for all of them; returns one Export each."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    history = load_result(run_dir)["history"]
-    iteration = len(history) if iteration is None else iteration
-    n = len(history[-1]["skeletons"])  # the population size, the same at every iteration
-    tracks, bones = motion_tracks(run_dir, list(range(1, n + 1)), iteration, fps)
-    actors = [
-        Actor(track, bones, prefix=f"{i + 1}:", shift=((i - (n - 1) / 2) * spacing, 0.0, 0.0))  # left is +X
-        for i, (track, _) in enumerate(tracks)
-    ]
-    frames = max(track.frames for track, _ in tracks)
-    standing = all(motion.standing for _, motion in tracks)
-    path = run_dir / f"population-{iteration}.glb"
-    data = glb_bytes(actors, animation=f"iteration {iteration}")
-    write_atomic(path, data)
-    return Export(
-        files={str(path): len(data)}, frames=frames, fps=fps, standing=standing, seconds=time.perf_counter() - started
-    )
+    if fps not in FRAME_RATES:
+        raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
+    n = len(load_result(run_dir)["history"][-1]["skeletons"])  # the population size, the same at every iteration
+    replayed = replay_members(run_dir, [(i, k) for i in iterations for k in range(1, n + 1)])
+    built = replayed.scene.built
+    exports = []
+    for j, iteration in enumerate(iterations):
+        motions = replayed.motions[j * n : (j + 1) * n]
+        tracks = [pose_track(built, frames_at(m, fps), fps) for m in motions]
+        actors = [
+            Actor(track, built.skeleton, prefix=f"{k + 1}:", shift=population_shift(k, n, spacing))  # left is +X
+            for k, track in enumerate(tracks)
+        ]
+        path = run_dir / f"population-{iteration}.glb"
+        data = glb_bytes(actors, animation=f"iteration {iteration}")
+        write_atomic(path, data)
+        exports.append(
+            Export(
+                files={str(path): len(data)},
+                frames=max(track.frames for track in tracks),
+                fps=fps,
+                standing=all(m.standing for m in motions),
+                seconds=time.perf_counter() - started,
+            )
+        )
+    return exports
 
 
-__all__ = ["Export", "PoseTrack", "export_motion", "export_population", "motion_tracks"]
+__all__ = [
+    "Export",
+    "PoseTrack",
+    "export_motion",
+    "export_population",
+    "export_populations",
+    "motion_tracks",
+    "population_shift",
+]
