@@ -38,7 +38,13 @@ blender: $(BLENDER_STAMP)
 tools/node_modules/.package-lock.json: tools/package.json tools/package-lock.json
 	npm ci --prefix tools --no-audit --no-fund
 
-tools: tools/node_modules/.package-lock.json
+# The report's 3D view: tools/view3d.js and three.js bundled into one classic script that
+# report.html inlines (a generated file: not in git).
+VIEW3D := src/skelevo/data/view3d.js
+$(VIEW3D): tools/view3d.js tools/node_modules/.package-lock.json
+	tools/node_modules/.bin/esbuild tools/view3d.js --bundle --minify --format=iife --log-level=warning --outfile=$(VIEW3D)
+
+tools: tools/node_modules/.package-lock.json $(VIEW3D)
 
 clean:
-	rm -rf $(VENV) .venv-blender tools/node_modules build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) .venv-blender tools/node_modules $(VIEW3D) build src/*.egg-info .pytest_cache

@@ -3,8 +3,9 @@
 ``fitness.png``: best and median Psi per iteration, and how many stand (matplotlib, Agg,
 no display needed). ``report.html``: the iteration table (the paper's Table II, with best
 Psi and standing), the plot and the film strip embedded as data URIs, the video as
-``<video src="run.mp4">`` beside it (the page says so when there is none), links to the
-exports that exist, and the config used. It loads nothing from the network, so it works
+``<video src="run.mp4">`` beside it (the page says so when there is none), the
+interactive 3D view of the glb exports (``view3d``, inlined), links to the exports that
+exist, and the config used. It loads nothing from the network, so it works
 offline and from any copy of the run directory.
 """
 
@@ -14,12 +15,14 @@ import base64
 import html
 import io
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from skelevo.replay import load_result
 from skelevo.results import write_atomic
+from skelevo.view3d import view_html
 
 EXPORTS = {"best.bvh": "BVH motion of the best skeleton", "best.glb": "glTF (binary) of the best skeleton"}
 
@@ -83,7 +86,8 @@ def _psi(value) -> str:
 
 def report_html(run_dir: Path) -> str:
     """Returns the report page of a finished run directory (which holds result.json and
-    config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports)."""
+    config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports);
+    writes the population glbs its 3D view shows where they are missing."""
     run_dir = Path(run_dir)
     result = load_result(run_dir)
     history = result["history"]
@@ -131,7 +135,10 @@ def report_html(run_dir: Path) -> str:
             "<p class=missing>The video is missing: run.mp4 was not rendered (no OpenGL, or --no-render). "
             "Render it with <code>skelevo render RUN_DIR</code>.</p>"
         )
+    view = view_html(run_dir)  # before the list of exports: it may write population glbs
     present = [(name, what) for name, what in EXPORTS.items() if (run_dir / name).is_file()]
+    populations = sorted(int(m[1]) for p in run_dir.iterdir() if (m := re.fullmatch(r"population-(\d+)\.glb", p.name)))
+    present += [(f"population-{i}.glb", f"glTF (binary) of iteration {i}'s population") for i in populations]
     exports = "".join(f'<li><a href="{name}">{name}</a>: {e(what)}</li>' for name, what in present)
     exports_html = f"<ul>{exports}</ul>" if exports else "<p class=missing>No exports in this run directory.</p>"
     config_path = run_dir / "config.toml"
@@ -152,7 +159,9 @@ def report_html(run_dir: Path) -> str:
 body {{ font-family: system-ui, sans-serif; max-width: 1000px; margin: 2em auto; padding: 0 1em; color: #222; }}
 table {{ border-collapse: collapse; }}
 th, td {{ border-bottom: 1px solid #ddd; padding: 0.25em 0.8em; text-align: left; }}
-.best {{ color: #c81510; font-weight: bold; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
+.best {{ color: #c81510; font-weight: bold; }}
+.v3d-stage canvas {{ display: block; width: 100%; }} .v3d-controls {{ display: flex; gap: 0.8em; align-items: center; margin: 0.4em 0; }}
+.v3d-time {{ flex: 1; }} .v3d-clock {{ font-variant-numeric: tabular-nums; min-width: 8em; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
 img, video {{ max-width: 100%; }} figure {{ margin: 1em 0; }} .missing {{ color: #a00; }} .note {{ color: #666; }}
 pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 </style>
@@ -171,6 +180,8 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 <p>Skeletons are numbered 1 to {population}, left to right.</p>
 <h2>Fitness</h2>
 {figure("fitness.png", "best and median fitness per iteration, and how many stand", plot_caption)}
+<h2>3D view</h2>
+{view}
 <h2>Video</h2>
 {video}
 <p>{legend}</p>
