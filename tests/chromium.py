@@ -46,11 +46,13 @@ def _pipe() -> tuple[int, int]:
 
 
 class Page:
-    """One tab; collects console errors and uncaught exceptions as they come."""
+    """One tab; collects console errors and uncaught exceptions, and the URL of every
+    request the page makes, as they come."""
 
     def __init__(self, executable: str, url: str, timeout: float = 60.0):
         self.timeout = timeout
         self.errors: list[str] = []
+        self.requests: list[str] = []
         self._profile = tempfile.TemporaryDirectory(prefix="skelevo-chromium-")
         commands_read, self._commands = _pipe()
         self._answers, answers_write = _pipe()
@@ -69,7 +71,7 @@ class Page:
         self._session = None
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
         self._session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-        for domain in ("Runtime", "Log", "Page"):
+        for domain in ("Runtime", "Log", "Page", "Network"):
             self.call(f"{domain}.enable")
         self.call("Page.navigate", {"url": url})
         self.wait_for("Page.loadEventFired")
@@ -107,7 +109,9 @@ class Page:
         event = json.loads(message)
         method = event.get("method")
         params = event.get("params", {})
-        if method == "Runtime.exceptionThrown":
+        if method == "Network.requestWillBeSent":
+            self.requests.append(params["request"]["url"])
+        elif method == "Runtime.exceptionThrown":
             self.errors.append(params["exceptionDetails"].get("text", "exception"))
         elif method == "Runtime.consoleAPICalled" and params.get("type") == "error":
             self.errors.append(" ".join(str(a.get("value", a.get("description", ""))) for a in params["args"]))

@@ -126,6 +126,9 @@ def view_html(run_dir: Path) -> str:
     script = BUNDLE.read_text()
     if "</script" in script.lower():  # would end the inline script early
         raise RuntimeError(f"{BUNDLE} contains '</script'; it cannot be inlined")
+    # The page loads nothing from the network, and names no URL either (three.js has the
+    # XHTML namespace for createElementNS): JavaScript reads "\/" in a string as "/".
+    script = script.replace("://", ":\\/\\/")
     data = json.dumps(view_data(run_dir), separators=(",", ":")).replace("</", "<\\/")
     legend = (
         "Drag to orbit, scroll to zoom, right-drag to pan. Colours as in the video; "
