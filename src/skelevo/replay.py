@@ -103,10 +103,11 @@ def replay_skeletons(run_dir: Path, skeletons: Sequence[int | None], iteration: 
     return replay_members(run_dir, [(iteration, skeleton) for skeleton in skeletons])
 
 
-def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]]) -> Replayed:
+def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]], threads: int | None = 1) -> Replayed:
     """Returns the motions of (iteration, skeleton) pairs of a finished run (both 1-based;
     skeleton None: that iteration's best), simulated in one batch, each distinct genome
-    once (an elite is the same genome at every iteration it survives)."""
+    once (an elite is the same genome at every iteration it survives), on threads native
+    threads (None: the run config's)."""
     run_dir = Path(run_dir)
     history = load_result(run_dir)["history"]
     records = []
@@ -118,7 +119,7 @@ def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]]) -> 
         if not 1 <= index <= len(row["skeletons"]):
             raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
         records.append(row["skeletons"][index - 1])
-    _, evaluator = open_run(run_dir)
+    _, evaluator = open_run(run_dir, threads)
     with evaluator:
         scene = evaluator.scene
         forces = np.array([_run_forces(run_dir, record, scene.plan.size) for record in records])

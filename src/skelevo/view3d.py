@@ -54,8 +54,8 @@ def _population_glbs(run_dir: Path, iterations: list[int]) -> Goal:
     result.json (one batch of simulations); returns the goal the run's boxes come from."""
     result_time = (run_dir / "result.json").stat().st_mtime
     stale = [i for i in iterations if not _fresh(run_dir / f"population-{i}.glb", result_time)]
-    if stale:
-        export_populations(run_dir, stale)
+    if stale:  # on the run config's threads: the simulation is the same on any number
+        return export_populations(run_dir, stale, threads=None)[1].goal
     _, evaluator = open_run(run_dir)
     with evaluator:
         return evaluator.goal

@@ -18,7 +18,7 @@ from skelevo.errors import ConfigError
 from skelevo.export.bvh import bvh_text
 from skelevo.export.gltf import Actor, glb_bytes
 from skelevo.export.pose_track import PoseTrack, pose_track
-from skelevo.replay import frames_at, load_result, replay_members, replay_skeletons
+from skelevo.replay import Replayed, frames_at, load_result, replay_members, replay_skeletons
 from skelevo.results import write_atomic
 
 FRAME_RATES = (30, 60)  # frames per second the exports offer
@@ -74,7 +74,7 @@ def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30
     along X, all in one animation."""
     if iteration is None:
         iteration = len(load_result(run_dir)["history"])
-    return export_populations(run_dir, [iteration], fps, spacing)[0]
+    return export_populations(run_dir, [iteration], fps, spacing)[0][0]
 
 
 def population_shift(k: int, population: int, spacing: float = 1.0) -> tuple[float, float, float]:
@@ -83,15 +83,18 @@ def population_shift(k: int, population: int, spacing: float = 1.0) -> tuple[flo
     return ((k - (population - 1) / 2) * spacing, 0.0, 0.0)
 
 
-def export_populations(run_dir: Path, iterations: list[int], fps: int = 30, spacing: float = 1.0) -> list[Export]:
+def export_populations(
+    run_dir: Path, iterations: list[int], fps: int = 30, spacing: float = 1.0, threads: int | None = 1
+) -> tuple[list[Export], Replayed]:
     """Writes population-<i>.glb of each iteration i (1-based) as ``export_population``
-    does, simulating each distinct genome once for all of them; returns one Export each."""
+    does, simulating each distinct genome once for all of them on threads native threads
+    (None: the run config's); returns one Export each and the replay (its scene and goal)."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
     if fps not in FRAME_RATES:
         raise ConfigError(f"--fps: expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}")
     n = len(load_result(run_dir)["history"][-1]["skeletons"])  # the population size, the same at every iteration
-    replayed = replay_members(run_dir, [(i, k) for i in iterations for k in range(1, n + 1)])
+    replayed = replay_members(run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads)
     built = replayed.scene.built
     exports = []
     for j, iteration in enumerate(iterations):
@@ -113,7 +116,7 @@ def export_populations(run_dir: Path, iterations: list[int], fps: int = 30, spac
                 seconds=time.perf_counter() - started,
             )
         )
-    return exports
+    return exports, replayed
 
 
 __all__ = [
