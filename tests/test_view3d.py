@@ -36,7 +36,8 @@ def run_dir(tmp_path_factory):
 def page(run_dir):
     require_tool("chromium", chromium() is not None, "apt-get install chromium")
     with open_page(run_dir / "report.html") as page:
-        page.call("Emulation.setDeviceMetricsOverride", {"width": 1100, "height": 900, "deviceScaleFactor": 1, "mobile": False})
+        screen = {"width": 1100, "height": 900, "deviceScaleFactor": 1, "mobile": False}
+        page.call("Emulation.setDeviceMetricsOverride", screen)
         page.evaluate("window.skelevo3d.ready")
         yield page
 
@@ -96,12 +97,8 @@ def test_the_page_works_offline_from_disk_and_offers_each_iteration_and_the_best
     text = (run_dir / "report.html").read_text()
     assert "http://" not in text and "https://" not in text and "<script src" not in text
     assert {url.split(":")[0] for url in page.requests} <= {"file", "data", "blob"}  # nothing from the network
-    history = _history(run_dir)
-    assert _choices(page) == [
-        "iteration 1: the population",
-        "iteration 2: the population",
-        f"the best motion (best.glb, skeleton {history[-1]['best']} of iteration 2)",
-    ]
+    offered = ["iteration 1: the population", "iteration 2: the population", "the best motion (best.glb)"]
+    assert _choices(page) == offered
     assert [(run_dir / f"population-{i}.glb").is_file() for i in (1, 2)] == [True, True]
     speeds = page.evaluate("[...document.querySelectorAll('.v3d-speed option')].map(o => Number(o.value))")
     assert min(speeds) == 0.25 and max(speeds) == 2 and 1 in speeds
@@ -128,7 +125,7 @@ def test_the_slider_poses_the_best_motion_as_the_simulation_went(run_dir, page):
     _choose(page, 2)
     seated, standing = 3.0, round(page.evaluate("window.skelevo3d.duration") * FPS) / FPS
     (at_seated,), (at_standing,) = _slide_to(page, seated), _slide_to(page, standing)
-    simulated = _heads_as_simulated(run_dir, [None], None, seated)[0], _heads_as_simulated(run_dir, [None], None, standing)[0]
+    simulated = [_heads_as_simulated(run_dir, [None], None, t)[0] for t in (seated, standing)]
     assert np.abs(np.array(at_seated) - simulated[0]).max() < 0.01
     assert np.abs(np.array(at_standing) - simulated[1]).max() < 0.01
     assert at_standing[1] > at_seated[1] + 0.5  # the head rose from seated to standing height
@@ -151,9 +148,17 @@ def test_each_skeleton_of_an_iteration_sits_in_its_place_and_moves_as_simulated(
 def test_without_three_js_the_report_has_everything_else_and_says_how_to_get_it_in_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(view3d, "BUNDLE", tmp_path / "missing.js")  # as on a machine without npm
     out = tmp_path / "run"
-    assert main(["run", "--out", str(out), "--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render"]) in (0, 1)
+    base = ["--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render"]
+    assert main(["run", "--out", str(out), *base]) in (0, 1)
     page = (out / "report.html").read_text()
     lines = [line for line in page.splitlines() if "three.js" in line]
     assert len(lines) == 1 and "make tools" in lines[0]
     assert "<canvas" not in page and "skelevo-3d-data" not in page and "<h2>Iterations" in page
     assert not list(out.glob("population-*.glb"))  # nothing simulated for a view that cannot play
+
+
+def test_a_long_run_offers_eight_iterations_from_the_first_to_the_last():
+    assert view3d.shown_iterations(3) == [1, 2, 3]
+    shown = view3d.shown_iterations(30)
+    assert len(shown) == view3d.MAX_ITERATIONS == 8 and shown == sorted(set(shown))
+    assert shown[0] == 1 and shown[-1] == 30

@@ -159,9 +159,10 @@ def report_html(run_dir: Path) -> str:
 body {{ font-family: system-ui, sans-serif; max-width: 1000px; margin: 2em auto; padding: 0 1em; color: #222; }}
 table {{ border-collapse: collapse; }}
 th, td {{ border-bottom: 1px solid #ddd; padding: 0.25em 0.8em; text-align: left; }}
-.best {{ color: #c81510; font-weight: bold; }}
-.v3d-stage canvas {{ display: block; width: 100%; }} .v3d-controls {{ display: flex; gap: 0.8em; align-items: center; margin: 0.4em 0; }}
-.v3d-time {{ flex: 1; }} .v3d-clock {{ font-variant-numeric: tabular-nums; min-width: 8em; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
+.v3d-stage canvas {{ display: block; width: 100%; }} .v3d-time {{ flex: 1; }}
+.v3d-controls {{ display: flex; gap: 0.8em; align-items: center; margin: 0.4em 0; }}
+.v3d-clock {{ font-variant-numeric: tabular-nums; min-width: 8em; }}
+.best {{ color: #c81510; font-weight: bold; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
 img, video {{ max-width: 100%; }} figure {{ margin: 1em 0; }} .missing {{ color: #a00; }} .note {{ color: #666; }}
 pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 </style>

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skelevo.errors import ConfigError
 from skelevo.export import export_populations, population_shift
 from skelevo.export.pose_track import TO_Y_UP
 from skelevo.fitness import Goal
@@ -34,6 +35,7 @@ from skelevo.render import RED, colours
 from skelevo.replay import load_result, open_run
 
 BUNDLE = Path(__file__).parent / "data" / "view3d.js"  # made by `make tools`; not in git
+FPS = 30  # frames/s of the population glbs (the exports' default)
 MAX_ITERATIONS = 8  # populations in the page, about 1.4 MB each (gzip + base64) for the default skeleton
 HOW_TO_GET = (
     "The 3D view needs three.js, which this installation lacks: in the skelevo source run "
@@ -55,7 +57,7 @@ def _population_glbs(run_dir: Path, iterations: list[int]) -> Goal:
     result_time = (run_dir / "result.json").stat().st_mtime
     stale = [i for i in iterations if not _fresh(run_dir / f"population-{i}.glb", result_time)]
     if stale:  # on the run config's threads: the simulation is the same on any number
-        return export_populations(run_dir, stale, threads=None)[1].goal
+        return export_populations(run_dir, stale, FPS, threads=None)[1].goal
     _, evaluator = open_run(run_dir)
     with evaluator:
         return evaluator.goal
@@ -106,7 +108,7 @@ def view_data(run_dir: Path) -> dict:
     if (run_dir / "best.glb").is_file():
         choices.append(
             {
-                "name": f"the best motion (best.glb, skeleton {history[-1]['best']} of iteration {len(history)})",
+                "name": "the best motion (best.glb)",
                 "glb": _packed(run_dir / "best.glb"),
                 "colours": [list(RED[:3])],
                 "slots": [0.0],
@@ -114,7 +116,7 @@ def view_data(run_dir: Path) -> dict:
                 "boxes": _boxes(goal, (0.0, 0.0, 0.0)),
             }
         )
-    return {"fps": 30, "choices": choices, "initial": len(iterations) - 1}
+    return {"fps": FPS, "choices": choices, "initial": len(iterations) - 1}
 
 
 def view_html(run_dir: Path) -> str:
@@ -129,7 +131,10 @@ def view_html(run_dir: Path) -> str:
     # The page loads nothing from the network, and names no URL either (three.js has the
     # XHTML namespace for createElementNS): JavaScript reads "\/" in a string as "/".
     script = script.replace("://", ":\\/\\/")
-    data = json.dumps(view_data(run_dir), separators=(",", ":")).replace("</", "<\\/")
+    try:
+        data = json.dumps(view_data(run_dir), separators=(",", ":")).replace("</", "<\\/")
+    except ConfigError as exc:  # e.g. a run directory without its seated state: the rest of the page stands
+        return f"<p class=missing>No 3D view: {html.escape(str(exc))}</p>"
     legend = (
         "Drag to orbit, scroll to zoom, right-drag to pan. Colours as in the video; "
         "pale boxes: B1 (feet), B2 (hips), B3 (head) of each skeleton."
