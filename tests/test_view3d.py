@@ -162,3 +162,12 @@ def test_a_long_run_offers_eight_iterations_from_the_first_to_the_last():
     shown = view3d.shown_iterations(30)
     assert len(shown) == view3d.MAX_ITERATIONS == 8 and shown == sorted(set(shown))
     assert shown[0] == 1 and shown[-1] == 30
+
+
+def test_a_run_without_exports_gets_no_population_glbs_and_a_line_saying_how_to_export(tmp_path):
+    out = tmp_path / "run"
+    base = ["--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render", "--no-export"]
+    assert main(["run", "--out", str(out), *base]) in (0, 1)
+    page = (out / "report.html").read_text()
+    assert "No 3D view" in page and "skelevo export RUN_DIR" in page and "skelevo-3d-data" not in page
+    assert not list(out.glob("*.glb"))

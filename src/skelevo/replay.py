@@ -128,7 +128,7 @@ def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]], thr
     nq = scene.model.nq
     motions = [
         Motion(
-            qpos=np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]]),
+            qpos=_until_finite(np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]])),
             rise_start=len(scene.script),
             timestep=scene.timestep,
             forces=distinct[j],
@@ -138,6 +138,13 @@ def replay_members(run_dir: Path, members: Sequence[tuple[int, int | None]], thr
         for j in range(len(distinct))
     ]
     return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
+
+
+def _until_finite(qpos: np.ndarray) -> np.ndarray:
+    """Returns the rows of qpos (frames x nq) before the first non-finite one: a diverged
+    body until it blew up (the exports cannot hold NaN)."""
+    finite = np.isfinite(qpos).all(axis=1)
+    return qpos if finite.all() else qpos[: int(np.argmin(finite))]
 
 
 def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
@@ -210,8 +217,7 @@ def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float
     its last physics.static_time when settled), then the final qpos. (frames x nq)."""
     nq, h = scene.model.nq, scene.timestep
     qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
-    finite = np.isfinite(qpos).all(axis=1)
-    qpos = qpos[: len(qpos) if finite.all() else int(np.argmin(finite))]  # a diverged body: until it blew up
+    qpos = _until_finite(qpos)
     still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
     rest = max(0, len(qpos) - still)
     steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)

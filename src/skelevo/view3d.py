@@ -41,6 +41,10 @@ HOW_TO_GET = (
     "The 3D view needs three.js, which this installation lacks: in the skelevo source run "
     "<code>make tools</code> (npm), then <code>skelevo render RUN_DIR</code> writes this page again."
 )
+NO_EXPORTS = (
+    "No 3D view: this run directory has no best.glb (a run with --no-export); "
+    "<code>skelevo export RUN_DIR</code> writes it, then <code>skelevo render RUN_DIR</code> this page."
+)
 
 
 def shown_iterations(iterations: int) -> list[int]:
@@ -83,7 +87,7 @@ def _packed(path: Path) -> str:
 
 def view_data(run_dir: Path) -> dict:
     """Returns what the page's view plays: its choices (one per shown iteration, then the
-    best motion where best.glb exists), each with its glb, the colour (RGB 0-1), x
+    best motion of best.glb, which must exist), each with its glb, the colour (RGB 0-1), x
     position (m) and label of each skeleton and their boxes; writes missing population
     glbs first."""
     run_dir = Path(run_dir)
@@ -105,24 +109,25 @@ def view_data(run_dir: Path) -> dict:
                 "boxes": [box for s in shifts for box in _boxes(goal, s)],
             }
         )
-    if (run_dir / "best.glb").is_file():
-        choices.append(
-            {
-                "name": "the best motion (best.glb)",
-                "glb": _packed(run_dir / "best.glb"),
-                "colours": [list(RED[:3])],
-                "slots": [0.0],
-                "labels": [],
-                "boxes": _boxes(goal, (0.0, 0.0, 0.0)),
-            }
-        )
+    choices.append(
+        {
+            "name": "the best motion (best.glb)",
+            "glb": _packed(run_dir / "best.glb"),
+            "colours": [list(RED[:3])],
+            "slots": [0.0],
+            "labels": [],
+            "boxes": _boxes(goal, (0.0, 0.0, 0.0)),
+        }
+    )
     return {"fps": FPS, "choices": choices, "initial": len(iterations) - 1}
 
 
 def view_html(run_dir: Path) -> str:
     """Returns the report's 3D view section: the stage, its controls, the data and the
-    script inline; or one line saying how to get three.js where the bundle is missing.
-    Writes the population glbs the view shows where they are missing."""
+    script inline; or one line saying what is missing: the exports (best.glb) or three.js
+    (the bundle). Writes the population glbs the view shows where they are missing."""
+    if not (Path(run_dir) / "best.glb").is_file():  # a run without exports (--no-export) gets no population glbs either
+        return f"<p class=missing>{NO_EXPORTS}</p>"
     if not BUNDLE.is_file():
         return f"<p class=missing>{HOW_TO_GET}</p>"
     script = BUNDLE.read_text()
