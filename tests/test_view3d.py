@@ -132,6 +132,21 @@ def test_the_slider_poses_the_best_motion_as_the_simulation_went(run_dir, page):
     assert page.errors == []
 
 
+def test_play_moves_the_time_on_and_pause_holds_it(page):
+    _slide_to(page, 1.0)  # moving the slider pauses
+    frames = "new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => requestAnimationFrame(r))))"
+    page.evaluate(frames)
+    assert page.evaluate("window.skelevo3d.time") == pytest.approx(1.0, abs=1e-6)
+    page.evaluate("document.querySelector('.v3d-play').click()")
+    page.evaluate("new Promise(r => setTimeout(r, 300))")
+    assert page.evaluate("window.skelevo3d.time") > 1.0
+    page.evaluate("document.querySelector('.v3d-play').click()")
+    held = page.evaluate("window.skelevo3d.time")
+    page.evaluate(frames)
+    assert page.evaluate("window.skelevo3d.time") == held
+    assert page.errors == []
+
+
 def test_each_skeleton_of_an_iteration_sits_in_its_place_and_moves_as_simulated(run_dir, page):
     _choose(page, 0)
     for seconds in (3.0, 6.0):  # seated in a row; rising (or falling)
