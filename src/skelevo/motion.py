@@ -87,27 +87,44 @@ class Replayed:
 def replay_members(run_dir: Path, members: Sequence[int | None], iteration: int | None = None) -> Replayed:
     """Returns the motions of some members (1-based; None: the best) at an iteration
     (1-based; default the last) of a finished run, simulated in one batch."""
+    iteration = RunRecord.load(Path(run_dir)).iteration(iteration).iteration
+    return replay_pairs(run_dir, [(iteration, number) for number in members])
+
+
+def replay_pairs(run_dir: Path, pairs: Sequence[tuple[int, int | None]], threads: int | None = 1) -> Replayed:
+    """Returns the motions of (iteration, member) pairs of a finished run (both 1-based;
+    member None: that iteration's best), simulated in one batch, each distinct genome
+    once (an elite is the same genome at every iteration it survives), on threads native
+    threads (None: the run config's)."""
     run_dir = Path(run_dir)
     record = RunRecord.load(run_dir)
-    chosen = [record.member(number, iteration) for number in members]  # bad numbers fail before any work
-    _, evaluator = open_run(run_dir)
+    chosen = [record.member(number, iteration) for iteration, number in pairs]  # bad numbers fail before any work
+    _, evaluator = open_run(run_dir, threads)
     with evaluator:
         scene = evaluator.scene
         forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
-        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
+        distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, distinct, keep_trajectory=True)
     nq = scene.model.nq
     motions = [
         Motion(
-            qpos=np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]]),
+            qpos=_until_finite(np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]])),
             rise_start=len(scene.script),
             timestep=scene.timestep,
-            forces=forces[j],
+            forces=distinct[j],
             fitness=float(fitness.psi[j]),
             standing=bool(fitness.standing[j]),
         )
-        for j in range(len(chosen))
+        for j in range(len(distinct))
     ]
-    return Replayed(motions, scene, evaluator.goal)
+    return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
+
+
+def _until_finite(qpos: np.ndarray) -> np.ndarray:
+    """Returns the rows of qpos (frames x nq) before the first non-finite one: a diverged
+    body until it blew up (the exports cannot hold NaN)."""
+    finite = np.isfinite(qpos).all(axis=1)
+    return qpos if finite.all() else qpos[: int(np.argmin(finite))]
 
 
 def replay(run_dir: Path, member: int | None = None, iteration: int | None = None) -> Motion:
@@ -180,8 +197,7 @@ def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float
     its last physics.static_time when settled), then the final qpos. (frames x nq)."""
     nq, h = scene.model.nq, scene.timestep
     qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
-    finite = np.isfinite(qpos).all(axis=1)
-    qpos = qpos[: len(qpos) if finite.all() else int(np.argmin(finite))]  # a diverged body: until it blew up
+    qpos = _until_finite(qpos)
     still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
     rest = max(0, len(qpos) - still)
     steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)
