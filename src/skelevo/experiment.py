@@ -390,7 +390,18 @@ def _evolve_in(
             },
         },
     )
+    _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
+
+
+def _add_realism(record: dict, scene, result: EvolutionResult, threads: int) -> None:
+    """Adds the realism measures (skelevo.realism) of the best member of the last
+    iteration, the motion the run exports, to result.json's ``best``. (Every member's
+    would cost a second simulation of the population: ``skelevo bench realism``.)"""
+    from skelevo.realism import measure_population
+
+    [measures] = measure_population(scene, np.array([record["best"]["forces_Ns"]], dtype=float), threads)
+    record["best"]["realism"] = None if measures is None else measures.to_json()
 
 
 def _export_best(directory: Path, warning: Say) -> None:

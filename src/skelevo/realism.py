@@ -225,3 +225,20 @@ def _foot_travel(soles: np.ndarray) -> tuple[list[float], int, list[float]]:
                 lengths.append(float(np.linalg.norm(centre[t, foot] - centre[lifted_at, foot])))
                 lifted_at = None
     return [float(s) for s in slide], steps, lengths
+
+
+def measure_population(scene: Scene, genomes: np.ndarray, threads: int = 0) -> list[Realism | None]:
+    """Returns the realism measures of each genome's motion (n x n_genes, N·s), simulated
+    again in this process with its trajectory (about 0.1 s a genome on one core); None
+    for a simulation that diverged."""
+    from skelevo.evaluator import evaluate
+    from skelevo.fitness import make_goal
+    from skelevo.simulation import Simulator
+
+    genomes = np.atleast_2d(genomes)
+    with Simulator(scene, threads=threads) as simulator:
+        _, outcome = evaluate(simulator, make_goal(scene), genomes, keep_trajectory=True)
+    return [
+        None if diverged else measure(scene, np.vstack([scene.seated_state, states]), genome)
+        for states, genome, diverged in zip(outcome.trajectory, genomes, outcome.diverged, strict=True)
+    ]
