@@ -17,6 +17,17 @@ def require_tool(name: str, available: bool, how: str) -> None:
     pytest.skip(f"{name} is missing: {how}")
 
 
+def require_gl() -> None:
+    """Skips the test (fails under SKELEVO_REQUIRE_TOOLS=1) unless MuJoCo can render
+    offscreen here."""
+    from skelevo.render import NoOpenGL, probe_gl
+
+    try:
+        probe_gl()
+    except NoOpenGL:
+        require_tool("OpenGL", False, "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+
+
 @pytest.fixture(scope="session")
 def config():
     """The shipped default experiment."""

@@ -7,13 +7,12 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 from chromium import chromium, open_page
-from conftest import require_tool
+from conftest import require_gl, require_tool
 from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
 from skelevo.motion import replay_run
-from skelevo.render import NoOpenGL, probe_gl
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 # Makes EGL find no driver at all, as on a machine without the Debian packages: the real
@@ -21,19 +20,11 @@ WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 NO_GL = {"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"}
 
 
-def _gl_available() -> bool:
-    try:
-        probe_gl()
-    except NoOpenGL:
-        return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     """Two iterations of the default experiment with seed 0 (a skeleton stands at the first),
     rendered small by `skelevo render`."""
-    require_tool("OpenGL", _gl_available(), "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+    require_gl()
     out = tmp_path_factory.mktemp("render") / "run"
     base = ["--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
