@@ -11,6 +11,7 @@ import fcntl
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -46,11 +47,13 @@ def _pipe() -> tuple[int, int]:
 
 
 class Page:
-    """One tab; collects console errors and uncaught exceptions as they come."""
+    """One tab; collects console errors and uncaught exceptions, and the URL of every
+    request the page makes, as they come."""
 
     def __init__(self, executable: str, url: str, timeout: float = 60.0):
         self.timeout = timeout
         self.errors: list[str] = []
+        self.requests: list[str] = []
         self._profile = tempfile.TemporaryDirectory(prefix="skelevo-chromium-")
         commands_read, self._commands = _pipe()
         self._answers, answers_write = _pipe()
@@ -61,6 +64,7 @@ class Page:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             preexec_fn=lambda: (os.dup2(commands_read, 3), os.dup2(answers_write, 4)),
+            start_new_session=True,  # its helper processes too can be stopped at once (close)
         )
         os.close(commands_read)
         os.close(answers_write)
@@ -69,13 +73,15 @@ class Page:
         self._session = None
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
         self._session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-        for domain in ("Runtime", "Log", "Page"):
+        for domain in ("Runtime", "Log", "Page", "Network"):
             self.call(f"{domain}.enable")
         self.call("Page.navigate", {"url": url})
         self.wait_for("Page.loadEventFired")
 
     def close(self) -> None:
-        self._process.kill()
+        # The whole process group: a helper still writing into the profile would make its
+        # removal fail ("Directory not empty").
+        os.killpg(self._process.pid, signal.SIGKILL)
         self._process.wait()
         os.close(self._commands)
         os.close(self._answers)
@@ -107,7 +113,9 @@ class Page:
         event = json.loads(message)
         method = event.get("method")
         params = event.get("params", {})
-        if method == "Runtime.exceptionThrown":
+        if method == "Network.requestWillBeSent":
+            self.requests.append(params["request"]["url"])
+        elif method == "Runtime.exceptionThrown":
             self.errors.append(params["exceptionDetails"].get("text", "exception"))
         elif method == "Runtime.consoleAPICalled" and params.get("type") == "error":
             self.errors.append(" ".join(str(a.get("value", a.get("description", ""))) for a in params["args"]))

@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import skelevo
 from skelevo.cli import main
 from skelevo.config import PARTS, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
+from skelevo.motion import open_run
 from skelevo.parts import resolve_parts
-from skelevo.replay import open_run
 from skelevo.skeleton import load_skeleton, skeleton_text
-from skelevo.stages import checkpoint_name
+from skelevo.stages import checkpoint_name, stage_index
 
 QUICK_SUPINE = """\
 task = "supine"
@@ -129,10 +130,12 @@ def test_a_stage_starts_where_the_best_of_the_stage_before_came_to_rest(quick):
 
 def test_replay_of_a_staged_run_regenerates_and_checks_its_stored_stage_starts(quick, tmp_path):
     run_dir = quick[1]
-    result, evaluator = open_run(run_dir, stage=1)
+    record, evaluator = open_run(run_dir, stage=1)
     with evaluator:
         assert np.array_equal(evaluator.scene.seated_state, np.load(run_dir / "stage-2-start.npy"))
-    assert result["history"] == _result(run_dir)["stages"][1]["history"]
+    stored = _result(run_dir)["stages"][1]["history"]
+    assert [row.iteration for row in record.history_of(1)] == [row["iteration"] for row in stored]
+    assert [row.best + 1 for row in record.history_of(1)] == [row["best"] for row in stored]
     damaged = tmp_path / "damaged"
     damaged.mkdir()
     for f in run_dir.iterdir():
@@ -160,6 +163,36 @@ def test_a_staged_run_killed_in_stage_2_resumes_to_the_uninterrupted_result(quic
     assert _result(out) == _result(reference)
 
 
+def test_the_library_runs_a_staged_task_as_the_cli_does_with_every_stage_typed_in_its_record(quick, tmp_path):
+    config, reference = quick
+    run = skelevo.run(config, out=tmp_path / "library", render=False, export=False)
+    assert _result(run.directory) == _result(reference)
+    record = run.record
+    assert [s.name for s in record.stages] == ["sit", "crouch"] and record.failed_stage == "crouch"
+    assert record.history is record.stages[-1].history  # what replay, export and render read by default
+    assert sum(s.iterations for s in record.stages) == record.iterations == run.iterations
+    sit = record.stages[0]
+    assert sit.success and sit.best.standing and sit.standing_at_end == record.population
+    assert record.best is record.stages[-1].best
+    measured = record.document["best"]["realism"]  # of the last stage's best, the end of the exported motion
+    assert measured is None or measured["rise_duration_s"] >= 0
+
+
+def test_a_staged_run_of_the_library_names_its_arguments_not_flags(quick, tmp_path):
+    with pytest.raises(ConfigError) as error:
+        skelevo.run(quick[0], out=tmp_path / "ray", backend="ray", render=False, export=False)
+    assert error.value.field == "backend" and "--" not in str(error.value) and not (tmp_path / "ray").exists()
+    with pytest.raises(ConfigError) as error:
+        skelevo.replay(quick[1], member=0)
+    assert error.value.field == "member"
+    with pytest.raises(ConfigError) as error:
+        stage_index(load_config(task="supine"), "lie")
+    assert (
+        error.value.field == "stage"
+        and str(error.value) == "stage lie: the task's stages are 1..3 or sit, crouch, stand"
+    )
+
+
 def test_evaluate_measures_one_stage_from_its_start(quick, tmp_path, capsys):
     out = tmp_path / "crouch.json"
     assert main(["evaluate", "--task", "supine", "--stage", "crouch", "--from", str(quick[1]),
@@ -171,16 +204,17 @@ def test_evaluate_measures_one_stage_from_its_start(quick, tmp_path, capsys):
 def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tmp_path):
     from conftest import require_tool
 
-    from skelevo.export import export_motion
+    from skelevo.exports import export_motion
+    from skelevo.motion import replay, replay_members
     from skelevo.render import NoOpenGL, probe_gl, render_run
-    from skelevo.replay import replay, replay_skeletons
+    from skelevo.view3d import view_data
 
     copy = tmp_path / "copy"
     copy.mkdir()
     for f in quick[1].iterdir():
         (copy / f.name).write_bytes(f.read_bytes())
     motion = replay(copy)  # the stages' best motions in sequence
-    stages = [replay_skeletons(copy, [None], stage=k).motions[0] for k in range(2)]
+    stages = [replay_members(copy, [None], stage=k).motions[0] for k in range(2)]
     assert np.array_equal(motion.qpos, np.vstack([m.qpos for m in stages]))
     # stage 2 begins one physics step after where stage 1's best came to rest
     nq = stages[0].qpos.shape[1]
@@ -188,6 +222,14 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
     assert step < 0.01
     done = export_motion(copy)
     assert done.frames == len(np.arange(0, (len(motion.qpos) - 1) * motion.timestep + 1e-9, 1 / 30))
+    # the report's 3D view: the last stage's populations (with its goal's regions) and the whole motion
+    view = view_data(copy)
+    last = _result(copy)["stages"][-1]
+    assert [c["name"] for c in view["choices"][:-1]] == [
+        f"iteration {i}: the population" for i in range(1, last["iterations"] + 1)
+    ]
+    goal = replay_members(copy, [None]).goal
+    assert len(view["choices"][0]["boxes"]) == len(goal.boxes) * len(last["history"][0]["skeletons"])
     try:
         probe_gl()
     except NoOpenGL:

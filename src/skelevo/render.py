@@ -36,7 +36,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, load_result, replay_run
+from skelevo.motion import RunMotions, replay_run
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 from skelevo.simulation import Scene
 
@@ -88,12 +89,12 @@ def skeleton_offset(k: int, population: int) -> np.ndarray:
     return np.array([0.0, (k - (population - 1) / 2) * SPACING, 0.0])
 
 
-def colours(row: dict) -> list[tuple[float, float, float, float]]:
-    """Returns the colour of each skeleton of one history row (1-based indices)."""
-    out = [BLUE] * len(row["skeletons"])
-    for i in row["cloned"]:
-        out[i - 1] = GREEN
-    out[row["best"] - 1] = RED
+def colours(row: IterationRecord) -> list[tuple[float, float, float, float]]:
+    """Returns the colour of each skeleton of one iteration."""
+    out = [BLUE] * len(row.members)
+    for i in row.cloned:
+        out[i] = GREEN
+    out[row.best] = RED
     return out
 
 
@@ -231,7 +232,7 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int, stage: str | None = None) -> np.ndarray:
+def annotate(picture: np.ndarray, row: IterationRecord, iterations: int, stage: str | None = None) -> np.ndarray:
     """Returns the picture with the iteration (and the stage's name, in a staged run), how
     many stand, a legend of the colours and each skeleton's number under it."""
     from PIL import Image, ImageDraw
@@ -239,15 +240,13 @@ def annotate(picture: np.ndarray, row: dict, iterations: int, stage: str | None 
     image = Image.fromarray(picture)
     draw = ImageDraw.Draw(image)
     height, width = picture.shape[:2]
-    n = len(row["skeletons"])
+    n = len(row.members)
     size = max(9, round(height * 0.065))  # the text fits above the head boxes
     font = _font(size)
     margin = size // 2
-    standing = sum(bool(s) for s in row["standing"])
+    standing = int(row.standing.sum())
     label = (
-        f"iteration {row['iteration']} of {iterations}"
-        if stage is None
-        else f"{stage}: {row['iteration']} of {iterations}"
+        f"iteration {row.iteration} of {iterations}" if stage is None else f"{stage}: {row.iteration} of {iterations}"
     )
     draw.text((margin, margin // 2), label, fill=(20, 20, 20), font=font)
     reached = f"standing {standing}/{n}" if stage is None else f"at goal {standing}/{n}"
@@ -285,12 +284,12 @@ def render_run(
     probe_gl()
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    stages = load_result(run_dir).get("stages") or []
+    stages = RunRecord.load(run_dir).stages
     # A staged run: each stage's iterations in turn, each stage with its own scene and goal.
     runs = [replay_run(run_dir, fps, threads=threads, stage=k) for k in range(len(stages))] or [
         replay_run(run_dir, fps, threads=threads)
     ]
-    names = [s["name"] for s in stages] or [None]
+    names = [s.name for s in stages] or [None]
     population = runs[0].motion_of.shape[1]
     plans = [[max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of] for run in runs]
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.

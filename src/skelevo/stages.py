@@ -18,25 +18,25 @@ ends with the same result as an uninterrupted run.
 
 from __future__ import annotations
 
-import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
 
 import numpy as np
 
 from skelevo import rundir
-from skelevo.checkpoint import load_checkpoint, save_checkpoint
+from skelevo.checkpoint import load_checkpoint, save_checkpoint, saved_iteration
 from skelevo.config import Config, line_of, stage_config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.evolution import EvolutionResult, evolve, replay
 from skelevo.initial_pose import checked_pose
 from skelevo.model import build_model
-from skelevo.optimizers import make_optimizer
-from skelevo.results import TABLE_HEADER, iteration_record, machine_info, print_row, write_npy
-from skelevo.simulation import StageStart
+from skelevo.optimizers import Iteration, make_optimizer
+from skelevo.record import StageRecord
+from skelevo.results import iteration_record, machine_info, write_npy
+from skelevo.simulation import Scene, StageStart
 from skelevo.skeleton import load_skeleton
 from skelevo.tasks import load_task
 
@@ -58,7 +58,7 @@ def stage_index(config: Config, key: str) -> int:
         return names.index(key)
     if key.isdigit() and 1 <= int(key) <= len(names):
         return int(key) - 1
-    raise ConfigError(f"--stage {key}: the task's stages are 1..{len(names)} or {', '.join(names)}")
+    raise ConfigError(f"the task's stages are 1..{len(names)} or {', '.join(names)}", field="stage", value=key)
 
 
 def check_stages(config: Config) -> list[Config]:
@@ -118,6 +118,7 @@ class StageRun:
     active_bones: list[int]
     wall_s: float
     simulated_steps: int
+    scene: Scene  # where it ran: its start, key pose and goal
 
 
 def stage_header(k: int, n: int, name: str) -> str:
@@ -125,19 +126,30 @@ def stage_header(k: int, n: int, name: str) -> str:
     return f"--- stage {k + 1} of {n}: {name} ---"
 
 
+def _quiet(_) -> None:
+    """Drops a message or row: a library says nothing unless asked."""
+
+
 def run_stages(
-    config: Config, out: Path | None, resuming: bool = False, stream: TextIO = sys.stdout, threads: int | None = None
+    config: Config,
+    out: Path | None,
+    resuming: bool = False,
+    threads: int | None = None,
+    on_row: Callable[[Iteration], None] = _quiet,
+    on_message: Callable[[str], None] = _quiet,
 ) -> list[StageRun]:
     """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
-    up to the first that did not succeed. Prints the iteration table with a header line
-    per stage to ``stream``. KeyboardInterrupt passes through after the last checkpoint is
-    written. out None: nothing is written (a benchmark's run)."""
+    up to the first that did not succeed. on_message gets the line opening each stage
+    (``stage_header``), on_row each row of its iteration table (those replayed from its
+    checkpoint included, so each stage's table starts at iteration 1). KeyboardInterrupt
+    passes through after the last checkpoint is written. out None: nothing is written
+    (a benchmark's run)."""
     configs = check_stages(config)
     runs: list[StageRun] = []
     start: StageStart | None = None
     for k, stage_cfg in enumerate(configs):
-        print(stage_header(k, len(configs), config.stages[k].name), file=stream, flush=True)
-        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, stream, threads)
+        on_message(stage_header(k, len(configs), config.stages[k].name))
+        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, threads, on_row)
         runs.append(run)
         if not run.result.success:
             break
@@ -151,8 +163,8 @@ def _run_stage(
     start: StageStart | None,
     out: Path | None,
     resuming: bool,
-    stream: TextIO,
     threads: int | None,
+    on_row: Callable[[Iteration], None],
 ) -> tuple[StageRun, StageStart | None]:
     """Runs stage k (0-based) from ``start``; returns it and the next stage's start (None
     when it failed or is the last)."""
@@ -178,22 +190,36 @@ def _run_stage(
         def on_iteration(row, so_far) -> None:
             if out is not None:
                 save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
-            print_row(row, stream)
+            on_row(row)
 
         so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
         if checkpoint:
             checkpoint.check_replay(optimizer, so_far)
-        print(TABLE_HEADER, file=stream, flush=True)
         for row in so_far.history:
-            print_row(row, stream)
+            on_row(row)
         result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         last = k + 1 == len(config.stages)
         following = next_start(evaluator, result, config.stages[k].key_pose) if result.success and not last else None
         spent = timings()
     run = StageRun(
-        config.stages[k].name, stage_cfg, result, list(scene.plan.bones), spent["wall_s"], spent["simulated_steps"]
+        config.stages[k].name,
+        stage_cfg,
+        result,
+        list(scene.plan.bones),
+        spent["wall_s"],
+        spent["simulated_steps"],
+        scene,
     )
     return run, following
+
+
+def saved_stage(out: Path) -> tuple[int, int]:
+    """Returns (stage, iteration) of the last checkpoint in a staged run's directory
+    (1-based; (0, 0): none yet)."""
+    k = 0
+    while (Path(out) / checkpoint_name(k)).is_file():
+        k += 1
+    return (k, saved_iteration(out, checkpoint_name(k - 1))) if k else (0, 0)
 
 
 def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
@@ -248,17 +274,17 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
 
 
 def chained_starts(
-    config: Config, record: dict, run_dir: Path | None, threads: int | None = 1
+    config: Config, stages: Sequence[StageRecord], run_dir: Path | None, threads: int | None = 1
 ) -> list[StageStart | None]:
-    """Returns the start of every stage a finished run reached (None: stage 1, the task's
+    """Returns the start of each of a finished run's stages (None: stage 1, the task's
     start), regenerated by simulating each stage's best genome from its own start, and
     checked against the run directory's stored start files (ConfigError if one differs)."""
     starts: list[StageStart | None] = [None]
-    for k, stage in enumerate(record["stages"][:-1]):
-        if not stage["success"]:
+    for k, stage in enumerate(stages[:-1]):
+        if not stage.success:
             break
         with Evaluator(stage_config(config, k), threads=threads, start=starts[-1]) as evaluator:
-            forces = np.array(stage["best"]["forces_Ns"], dtype=float)
+            forces = stage.best.forces
             if forces.shape != (evaluator.scene.plan.size,):
                 raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
             _, outcome = evaluate(evaluator.simulator, evaluator.goal, forces[None])
@@ -290,7 +316,7 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
             state = np.load(path, allow_pickle=False)
         except (OSError, ValueError):
             reached = f"did the run reach stage {k + 1}?"
-            raise ConfigError(f"--from {from_dir}: cannot read {start_file(k)} ({reached})") from None
+            raise ConfigError(f"cannot read {start_file(k)} ({reached})", field="from_dir", value=from_dir) from None
         start = StageStart(state, config.stages[k - 1].key_pose)
     else:
         for j in range(k):

@@ -1,14 +1,14 @@
 """Replaying a skeleton's motion exactly from a run directory.
 
 A run directory holds the config used (``config.toml``), the seated start state
-(``seated_state.npy``) and every skeleton's forces (``result.json``). The simulation is
+(``seated_state.npy``) and every skeleton's forces (``result.json``, read as a
+``skelevo.record.RunRecord``). The simulation is
 deterministic and independent of batch and thread, so simulating the same forces from
 the same state gives the same motion, bit for bit (same MuJoCo version and machine).
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +19,7 @@ from skelevo.config import Config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.fitness import Goal
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.rundir import stored_config
 from skelevo.simulation import Scene
 
@@ -39,17 +40,6 @@ class Motion:
     standing: bool
 
 
-def load_result(run_dir: Path) -> dict:
-    """Returns result.json of a run directory, or raises ConfigError saying what is wrong."""
-    path = Path(run_dir) / "result.json"
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{run_dir}: no result.json (not a finished run directory)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read ({exc})") from None
-
-
 def run_config(run_dir: Path) -> Config:
     """Returns the config a run used, with the skeleton file stored beside it (the
     skeleton as it was when the run was made)."""
@@ -59,33 +49,27 @@ def run_config(run_dir: Path) -> Config:
     return config
 
 
-def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -> tuple[dict, Evaluator]:
-    """Returns result.json of a finished run and an evaluator of its config and skeleton
+def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -> tuple[RunRecord, Evaluator]:
+    """Returns the record of a finished run and an evaluator of its config and skeleton
     (threads: None for the config's), checked to start from the run's stored seated
     state. For a staged run, the evaluator is stage ``stage``'s (0-based; default the last
-    stage run), checked to start from the stored start of that stage, and the result's
-    ``history`` is that stage's. The caller closes the evaluator."""
+    stage run), checked to start from the stored start of that stage (its iterations:
+    ``RunRecord.history_of(stage)``). The caller closes the evaluator."""
     run_dir = Path(run_dir)
-    result = load_result(run_dir)
+    result = RunRecord.load(run_dir)
     config = run_config(run_dir)
     try:
         stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
     start = None
-    if config.stages:
+    k = result.stage_index(stage)
+    if k is not None:
         from skelevo.config import stage_config
         from skelevo.stages import chained_starts
 
-        reached = len(result["stages"])
-        k = reached - 1 if stage is None else stage
-        if not 0 <= k < reached:
-            raise ConfigError(f"--stage {k + 1}: the run reached stages 1..{reached}")
-        start = chained_starts(config, {"stages": result["stages"][: k + 1]}, run_dir, threads)[k]
-        result = {**result, "history": result["stages"][k]["history"]}
+        start = chained_starts(config, result.stages[: k + 1], run_dir, threads)[k]
         config = stage_config(config, k)
-    elif stage is not None:
-        raise ConfigError(f"{run_dir}: not a staged run (no stages)")
     evaluator = Evaluator(config, threads=threads, start=start)
     if start is None:
         seated = evaluator.scene.seated_state
@@ -95,8 +79,7 @@ def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -
     return result, evaluator
 
 
-def _run_forces(run_dir: Path, record: dict, size: int) -> np.ndarray:
-    forces = np.array(record["forces_Ns"], dtype=float)
+def _run_forces(run_dir: Path, forces: np.ndarray, size: int) -> np.ndarray:
     if forces.shape != (size,):
         n = forces.shape[-1] if forces.ndim else 0
         raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
@@ -112,59 +95,70 @@ class Replayed:
     goal: Goal
 
 
-def replay_skeletons(
-    run_dir: Path, skeletons: Sequence[int | None], iteration: int | None = None, stage: int | None = None
+def replay_members(
+    run_dir: Path, members: Sequence[int | None], iteration: int | None = None, stage: int | None = None
 ) -> Replayed:
-    """Returns the motions of some skeletons (1-based; None: the best) at an iteration
+    """Returns the motions of some members (1-based; None: the best) at an iteration
     (1-based; default the last) of a finished run (of a staged run: of stage ``stage``,
     0-based, default the last run), simulated in one batch."""
+    iteration = RunRecord.load(Path(run_dir)).iteration(iteration, stage).iteration
+    return replay_pairs(run_dir, [(iteration, number) for number in members], stage=stage)
+
+
+def replay_pairs(
+    run_dir: Path, pairs: Sequence[tuple[int, int | None]], threads: int | None = 1, stage: int | None = None
+) -> Replayed:
+    """Returns the motions of (iteration, member) pairs of a finished run (both 1-based;
+    member None: that iteration's best; of a staged run: of stage ``stage``, 0-based,
+    default the last run), simulated in one batch, each distinct genome once (an elite
+    is the same genome at every iteration it survives), on threads native threads (None:
+    the run config's)."""
     run_dir = Path(run_dir)
-    result, evaluator = open_run(run_dir, stage=stage)
-    history = result["history"]
-    iteration = len(history) if iteration is None else iteration
-    if not 1 <= iteration <= len(history):
-        evaluator.close()
-        raise ConfigError(f"--iteration {iteration}: the run has iterations 1..{len(history)}")
-    row = history[iteration - 1]
-    indices = [row["best"] if skeleton is None else skeleton for skeleton in skeletons]
-    for index in indices:
-        if not 1 <= index <= len(row["skeletons"]):
-            evaluator.close()
-            raise ConfigError(f"--skeleton {index}: the run has skeletons 1..{len(row['skeletons'])}")
+    record = RunRecord.load(run_dir)
+    chosen = [record.member(number, iteration, stage) for iteration, number in pairs]  # bad numbers fail first
+    _, evaluator = open_run(run_dir, threads, stage)
     with evaluator:
         scene = evaluator.scene
-        forces = np.array([_run_forces(run_dir, row["skeletons"][i - 1], scene.plan.size) for i in indices])
-        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
+        forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
+        distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, distinct, keep_trajectory=True)
     nq = scene.model.nq
     motions = [
         Motion(
-            qpos=np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]]),
+            qpos=_until_finite(np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]])),
             rise_start=len(scene.script),
             timestep=scene.timestep,
-            forces=forces[j],
+            forces=distinct[j],
             fitness=float(fitness.psi[j]),
             standing=bool(fitness.standing[j]),
         )
-        for j in range(len(indices))
+        for j in range(len(distinct))
     ]
-    return Replayed(motions, scene, evaluator.goal)
+    return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
 
 
-def replay(run_dir: Path, skeleton: int | None = None, iteration: int | None = None) -> Motion:
-    """Returns the motion of one skeleton (1-based; default the best) at an iteration
+def _until_finite(qpos: np.ndarray) -> np.ndarray:
+    """Returns the rows of qpos (frames x nq) before the first non-finite one: a diverged
+    body until it blew up (the exports cannot hold NaN)."""
+    finite = np.isfinite(qpos).all(axis=1)
+    return qpos if finite.all() else qpos[: int(np.argmin(finite))]
+
+
+def replay(run_dir: Path, member: int | None = None, iteration: int | None = None) -> Motion:
+    """Returns the motion of one member (1-based; default the best) at an iteration
     (1-based; default the last) of a finished run. Of a staged run with neither given:
     the whole motion, every stage's best in sequence (``staged_motion``)."""
-    if skeleton is None and iteration is None and load_result(run_dir).get("stages"):
+    if member is None and iteration is None and RunRecord.load(Path(run_dir)).stages:
         return staged_motion(run_dir)
-    return replay_skeletons(run_dir, [skeleton], iteration).motions[0]
+    return replay_members(run_dir, [member], iteration).motions[0]
 
 
 def staged_motion(run_dir: Path) -> Motion:
     """Returns the whole motion of a staged run: the best skeleton of each stage's last
     iteration, from that stage's start until it settled, stage after stage (each stage
     starts where the one before ended), (frames x nq) at the physics timestep."""
-    stages = load_result(run_dir)["stages"]
-    motions = [replay_skeletons(run_dir, [None], None, stage=k).motions[0] for k in range(len(stages))]
+    stages = RunRecord.load(Path(run_dir)).stages
+    motions = [replay_members(run_dir, [None], None, stage=k).motions[0] for k in range(len(stages))]
     return Motion(
         qpos=np.vstack([m.qpos for m in motions]),
         rise_start=motions[0].rise_start,
@@ -191,10 +185,10 @@ class RunMotions:
     motions: one (frames x nq) qpos array per distinct genome of the run: the seated
     start, the rise until the skeleton came to rest, then its final pose as last frame.
     motion_of: (iterations x population) index into motions of each skeleton (0-based).
-    history: result.json's history, whose skeleton indices are 1-based.
+    history: the run's iterations (indices 0-based, see ``skelevo.record``).
     """
 
-    history: list[dict]
+    history: tuple[IterationRecord, ...]
     scene: Scene
     goal: Goal
     fps: float
@@ -216,14 +210,15 @@ def replay_run(
         genomes: list[np.ndarray] = []
         recorded: list[float] = []
         motion_of = []
-        for row in result["history"]:
+        history = result.history_of(stage)
+        for row in history:
             indices = []
-            for record in row["skeletons"]:
-                forces = _run_forces(run_dir, record, scene.plan.size)
+            for member in row.members:
+                forces = _run_forces(run_dir, member.forces, scene.plan.size)
                 if forces.tobytes() not in distinct:
                     distinct[forces.tobytes()] = len(genomes)
                     genomes.append(forces)
-                    recorded.append(np.inf if record["fitness"] is None else record["fitness"])
+                    recorded.append(member.fitness)
                 indices.append(distinct[forces.tobytes()])
             motion_of.append(indices)
         motions = []
@@ -234,7 +229,7 @@ def replay_run(
                 raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
             for trajectory, settled in zip(outcome.trajectory, outcome.settled, strict=True):
                 motions.append(_rise_frames(scene, trajectory, bool(settled), fps))
-    return RunMotions(result["history"], scene, evaluator.goal, fps, motions, np.array(motion_of))
+    return RunMotions(history, scene, evaluator.goal, fps, motions, np.array(motion_of))
 
 
 def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float) -> np.ndarray:
@@ -242,8 +237,7 @@ def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float
     its last physics.static_time when settled), then the final qpos. (frames x nq)."""
     nq, h = scene.model.nq, scene.timestep
     qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
-    finite = np.isfinite(qpos).all(axis=1)
-    qpos = qpos[: len(qpos) if finite.all() else int(np.argmin(finite))]  # a diverged body: until it blew up
+    qpos = _until_finite(qpos)
     still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
     rest = max(0, len(qpos) - still)
     steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)
