@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -244,6 +244,7 @@ def run(
     on_iteration: Callable[[IterationRecord], None] | None = None,
     on_message: Say | None = None,
     on_warning: Say | None = None,
+    progress: TextIO | None = None,
     source: str | None = None,
 ) -> Run:
     """Runs an experiment to its end and returns the run.
@@ -257,7 +258,8 @@ def run(
     written). export: best.bvh and best.glb. backend: "threads" or "ray" (with address,
     workers, batch_size). on_iteration: each row of the iteration table, those replayed
     from a checkpoint included. on_message, on_warning: lines of progress and of what
-    went wrong without costing the run. source: how scene errors name the config
+    went wrong without costing the run. progress: where the video's progress bar goes
+    (default: nowhere). source: how scene errors name the config
     (default: its file).
     """
     from skelevo import rundir
@@ -301,7 +303,7 @@ def run(
         from skelevo.render import FPS, WIDTH, NoOpenGL
 
         try:
-            render_video(directory, width=WIDTH, fps=FPS, threads=config.threads, on_message=say)
+            render_video(directory, width=WIDTH, fps=FPS, threads=config.threads, on_message=say, progress=progress)
         except NoOpenGL as exc:
             warning(f"no video or film strip: {exc}")
         except Exception as exc:  # the run is written: a failed video must not cost it
@@ -414,12 +416,26 @@ def _export_best(directory: Path, warning: Say) -> None:
         warning(f"warning: export of the best motion failed ({type(exc).__name__}: {exc})")
 
 
+class _Discard:
+    """A text stream that keeps nothing: the library prints no progress unless asked."""
+
+    def write(self, text: str) -> int:
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
 def render_video(
     directory: str | Path, *, width: int | None = None, fps: float | None = None, threads: int | None = None,
-    on_message: Say = _quiet,
+    on_message: Say = _quiet, progress: TextIO | None = None,
 ) -> None:  # fmt: skip
     """Writes run.mp4 and filmstrip.png of a finished run (``skelevo.render``); width px
-    (default 960), fps frames per second (default 20). Raises NoOpenGL without OpenGL."""
+    (default 960), fps frames per second (default 20); progress: a stream for the progress
+    bar (default: none). Raises NoOpenGL without OpenGL."""
     from skelevo.render import FPS, WIDTH, render_run
 
     directory = Path(directory)
@@ -429,7 +445,7 @@ def render_video(
     if not 64 <= width <= 3840:
         raise ConfigError(f"expected 64..3840 px, found {width}", field="width")
     RunRecord.load(directory)  # a finished run directory, before any work
-    rendered = render_run(directory, width=width, fps=fps, threads=threads)
+    rendered = render_run(directory, width=width, fps=fps, threads=threads, progress=progress or _Discard())
     on_message(
         f"wrote {directory / 'run.mp4'} ({sum(rendered.frames_per_iteration)} frames, "
         f"{rendered.width}x{rendered.height}, {rendered.fps:g} fps) and {directory / 'filmstrip.png'} "

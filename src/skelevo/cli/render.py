@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from skelevo.cli import options
 
@@ -27,6 +28,6 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
     def say(text: str) -> None:
         print(f"skelevo: {text}", flush=True)
 
-    experiment.render_video(args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say)
+    experiment.render_video(args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say, progress=sys.stderr)
     experiment.write_report(args.run_dir, on_message=say)
     return EXIT_OK

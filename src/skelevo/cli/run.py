@@ -80,6 +80,7 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
             on_iteration=on_iteration,
             on_message=lambda text: print(f"skelevo: {text}", flush=True),
             on_warning=lambda text: print(f"skelevo: {text}", file=sys.stderr, flush=True),
+            progress=sys.stderr,
             **chosen,
         )
     except experiment.RunInterrupted as stop:
