@@ -67,3 +67,15 @@ def test_seed_ranges_that_are_empty_or_malformed_are_one_line_errors(tmp_path, c
         err = capsys.readouterr().err
         assert status == 2 and err.count("\n") == 1 and "A:B" in err
     assert not (tmp_path / "b.json").exists()
+
+
+def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_path, capsys):
+    record, table, markdown = _bench(tmp_path, capsys, "realism", "--seeds", "0:1")
+    res = record["results"]
+    [one] = res["per_run"]
+    run_dir = tmp_path / "plain"
+    main(["run", "--seed", "0", "--threads", "1", "--no-render", "--no-export", "--out", str(run_dir)])
+    plain = json.loads((run_dir / "result.json").read_text())
+    assert one["realism"] == plain["best"]["realism"]
+    assert res["summary"]["rise_duration_s"]["median"] == one["realism"]["rise_duration_s"]
+    assert "people" in markdown and markdown == table == record["markdown"]

@@ -14,6 +14,8 @@ Suites (``skelevo bench SUITE``):
 - ``scaling``: ``throughput`` at 1, 2, ... threads (up to the machine's cores).
 - ``run``: the ``skelevo run`` command itself, in fresh processes: wall time and peak
   memory.
+- ``realism``: independent runs, and the realism measures (``skelevo.realism``) of each
+  run's best motion, beside the human figures they should be compared with.
 
 Every suite returns a JSON-able record (machine, versions, commit, command, parameters,
 results) and a Markdown table; nothing here asserts a timing.
@@ -167,6 +169,95 @@ def reproduce_markdown(res: dict) -> str:
         ),
     ]
     return _table(("", "skelevo", "paper"), rows)
+
+
+# --- realism -------------------------------------------------------------------------
+
+# Human figures to hold the measures against (../shared/reference/human-motion-norms.md).
+HUMAN = {
+    "rise_duration_s": "chair 1.6-1.8 s (Greve et al. 2013; Hayamizu et al. 2025); "
+    "floor 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
+    "foot_slide_m": "0: planted feet (foot skate is the artefact animators reject first)",
+    "deepest_overlap_m": "0: a body does not pass through itself",
+    "peak_trunk_flexion_deg": "chair: 34-37 (Greve et al. 2013)",
+    "peak_hip_flexion_deg": "chair: 95.5 +/- 10 at seat-off (Hayamizu et al. 2025)",
+    "peak_knee_flexion_deg": "chair: 88 seated (Hayamizu et al. 2025)",
+    "impulse_bw": "0: no helper lifts a person",
+}
+
+
+def realism_one(config: Config, seed: int, threads: int) -> dict:
+    """Returns one run's outcome and the realism measures of its best motion (the best
+    member of its last iteration), as ``skelevo run`` records them in best.realism."""
+    from skelevo.realism import measure_population
+
+    config = config.model_copy(update={"seed": seed})
+    started = time.perf_counter()
+    with Evaluator(config, threads=threads) as evaluator:
+        result = evolve(evaluator, config)
+        last = result.history[-1]
+        [measures] = measure_population(evaluator.scene, last.forces[last.best][None, :], threads)
+    return {
+        "seed": seed,
+        "success": result.success,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "wall_s": time.perf_counter() - started,
+        "best_standing": bool(last.standing[last.best]),
+        "realism": None if measures is None else measures.to_json(),
+    }
+
+
+def realism(config: Config, seeds: list[int], threads: int, progress: Callable[[dict], None] | None = None) -> dict:
+    """Returns the realism suite over ``seeds``: per run, and the median and worst of
+    each measure over the runs whose best stands."""
+    runs = []
+    for seed in seeds:
+        runs.append(realism_one(config, seed, threads))
+        if progress is not None:
+            progress(runs[-1])
+    standing = [r["realism"] for r in runs if r["best_standing"] and r["realism"] is not None]
+
+    def spread(values: list[float], worst: str) -> dict:
+        v = np.array([x for x in values if x is not None], dtype=float)
+        if not v.size:
+            return {"median": None, "worst": None, "measured": 0}
+        return {"median": float(np.median(v)), "worst": float(v.max() if worst == "max" else v.min()), "measured": int(v.size)}
+
+    summary = {
+        "foot_slide_m": spread([max(r["foot_slide_m"]) for r in standing], "max"),
+        "steps": spread([r["steps"] for r in standing], "max"),
+        "deepest_overlap_m": spread([r["deepest_overlap_m"] for r in standing], "max"),
+        "rise_duration_s": spread([r["rise_duration_s"] for r in standing], "max"),
+        "peak_hip_flexion_deg": spread([r["peak_hip_flexion_deg"] for r in standing], "max"),
+        "peak_knee_flexion_deg": spread([r["peak_knee_flexion_deg"] for r in standing], "max"),
+        "peak_trunk_flexion_deg": spread([r["peak_trunk_flexion_deg"] for r in standing], "max"),
+        "jitter_rad_s2": spread([r["jitter_rad_s2"] for r in standing], "max"),
+        "tone_work_J_per_kg": spread([r["tone_work_J_per_kg"] for r in standing], "max"),
+        "impulse_bw": spread([r["impulse_bw"] for r in standing], "max"),
+    }
+    return {
+        "runs": len(runs),
+        "successes": sum(r["success"] for r in runs),
+        "best_standing": len(standing),
+        "summary": summary,
+        "human": HUMAN,
+        "per_run": runs,
+    }
+
+
+def realism_markdown(res: dict) -> str:
+    units = {"foot_slide_m": "m (the worse foot)", "steps": "", "deepest_overlap_m": "m", "rise_duration_s": "s",
+             "peak_hip_flexion_deg": "deg", "peak_knee_flexion_deg": "deg", "peak_trunk_flexion_deg": "deg",
+             "jitter_rad_s2": "rad/s^2", "tone_work_J_per_kg": "J/kg", "impulse_bw": "x body weight x 1 s"}  # fmt: skip
+    rows = [
+        (f"{name} ({unit})" if unit else name, f"{_fmt(v['median'], 3)}", f"{_fmt(v['worst'], 3)}",
+         res["human"].get(name, "-"))  # fmt: skip
+        for name, unit in units.items()
+        for v in [res["summary"][name]]
+    ]
+    head = f"{res['best_standing']} of {res['runs']} runs' best motions stand ({res['successes']} runs succeeded)\n\n"
+    return head + _table(("measure", "median", "worst", "people"), rows)
 
 
 # --- difficulty ----------------------------------------------------------------------

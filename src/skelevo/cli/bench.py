@@ -13,7 +13,7 @@ from pathlib import Path
 from skelevo.cli import options
 from skelevo.errors import ConfigError
 
-SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run")  # see skelevo.bench
+SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run", "realism")  # see skelevo.bench
 EXIT_OK = 0
 
 
@@ -31,12 +31,12 @@ def _seed_range(text: str) -> range:
 def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
     bench = sub.add_parser(
         "bench",
-        help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run",
+        help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run, realism",
         parents=[parents["experiment"], parents["optimizer"], parents["threads_default_cores"], parents["ray"]],
     )
     bench.add_argument("suite", choices=SUITES, metavar="SUITE", help=", ".join(SUITES))
-    bench.add_argument("--runs", type=options.count, help="reproduce: independent runs (default 100: seeds 0..99)")
-    bench.add_argument("--seeds", type=_seed_range, help="reproduce: seeds A:B (A, A+1, ..., B-1)")
+    bench.add_argument("--runs", type=options.count, help="reproduce, realism: independent runs (default 100 and 20)")
+    bench.add_argument("--seeds", type=_seed_range, help="reproduce, realism: seeds A:B (A, A+1, ..., B-1)")
     bench.add_argument("--samples", type=options.count, default=1000, help="difficulty: random vectors (default 1000)")
     bench.add_argument("--seed", type=options.non_negative_int, default=0, help="difficulty, throughput: seed")
     bench.add_argument("--population", type=options.count, default=20, help="throughput: genomes per evaluation")
@@ -92,6 +92,10 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
 
         results = bench.reproduce(config, seeds, threads, _progress, map_runs=map_runs)
         table = bench.reproduce_markdown(results)
+    elif args.suite == "realism":
+        seeds = list(args.seeds if args.seeds is not None else range(args.runs if args.runs is not None else 20))
+        results = bench.realism(config, seeds, threads, _progress)
+        table = bench.realism_markdown(results)
     elif args.suite == "difficulty":
         results = bench.difficulty(config, args.samples, args.seed, threads)
         table = bench.difficulty_markdown(results)
