@@ -178,6 +178,15 @@ def test_the_library_runs_a_staged_task_as_the_cli_does_with_every_stage_typed_i
     assert measured is None or measured["rise_duration_s"] >= 0
 
 
+def test_bench_realism_of_a_staged_task_measures_the_last_stages_best_as_the_run_records_it(quick):
+    from skelevo.bench import realism_one
+
+    one = realism_one(load_config(quick[0]), seed=0, threads=1)
+    recorded = _result(quick[1])
+    assert json.loads(json.dumps(one["realism"])) == recorded["best"]["realism"]  # as result.json holds it
+    assert (one["success"], one["iterations"]) == (recorded["success"], recorded["iterations"])
+
+
 def test_a_staged_run_of_the_library_names_its_arguments_not_flags(quick, tmp_path):
     with pytest.raises(ConfigError) as error:
         skelevo.run(quick[0], out=tmp_path / "ray", backend="ray", render=False, export=False)

@@ -226,15 +226,24 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
 
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
-    with Evaluator(config, threads=threads) as evaluator:
-        result = evolve(evaluator, config)
-        last = result.history[-1]
-        [measures] = measure_population(evaluator.scene, last.forces[last.best][None, :], threads)
+    if config.stages:  # stage by stage; the measures of the last stage's best, as best.realism
+        from skelevo.stages import run_stages
+
+        runs = run_stages(config, None, threads=threads)
+        result, scene = runs[-1].result, runs[-1].scene
+        success = len(runs) == len(config.stages) and result.success
+        iterations, evaluations = sum(r.result.iterations for r in runs), sum(r.result.evaluations for r in runs)
+    else:
+        with Evaluator(config, threads=threads) as evaluator:
+            result = evolve(evaluator, config)
+        scene, success, iterations, evaluations = evaluator.scene, result.success, result.iterations, result.evaluations
+    last = result.history[-1]
+    [measures] = measure_population(scene, last.forces[last.best][None, :], threads)
     return {
         "seed": seed,
-        "success": result.success,
-        "iterations": result.iterations,
-        "evaluations": result.evaluations,
+        "success": success,
+        "iterations": iterations,
+        "evaluations": evaluations,
         "wall_s": time.perf_counter() - started,
         "best_standing": bool(last.standing[last.best]),
         "realism": None if measures is None else measures.to_json(),
