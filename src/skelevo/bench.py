@@ -252,19 +252,20 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
 
 def realism(config: Config, seeds: list[int], threads: int, progress: Callable[[dict], None] | None = None) -> dict:
     """Returns the realism suite over ``seeds``: per run, and the median and worst of
-    each measure over the runs whose best stands."""
+    each measure over the runs that succeeded (a failed staged run ends short of the stand)."""
     runs = []
     for seed in seeds:
         runs.append(realism_one(config, seed, threads))
         if progress is not None:
             progress(runs[-1])
-    standing = [r["realism"] for r in runs if r["best_standing"] and r["realism"] is not None]
+    standing = [r["realism"] for r in runs if r["success"] and r["realism"] is not None]
 
     def spread(values: list[float], worst: str) -> dict:
         v = np.array([x for x in values if x is not None], dtype=float)
         if not v.size:
             return {"median": None, "worst": None, "measured": 0}
-        return {"median": float(np.median(v)), "worst": float(v.max() if worst == "max" else v.min()), "measured": int(v.size)}
+        worst_value = v.max() if worst == "max" else v.min()
+        return {"median": float(np.median(v)), "worst": float(worst_value), "measured": int(v.size)}
 
     summary = {
         "foot_slide_m": spread([max(r["foot_slide_m"]) for r in standing], "max"),
@@ -293,12 +294,16 @@ def realism_markdown(res: dict) -> str:
              "peak_hip_flexion_deg": "deg", "peak_knee_flexion_deg": "deg", "peak_trunk_flexion_deg": "deg",
              "jitter_rad_s2": "rad/s^2", "tone_work_J_per_kg": "J/kg", "impulse_bw": "x body weight x 1 s"}  # fmt: skip
     rows = [
-        (f"{name} ({unit})" if unit else name, f"{_fmt(v['median'], 3)}", f"{_fmt(v['worst'], 3)}",
-         res["human"].get(name, "-"))  # fmt: skip
+        (
+            f"{name} ({unit})" if unit else name,
+            f"{_fmt(v['median'], 3)}",
+            f"{_fmt(v['worst'], 3)}",
+            res["human"].get(name, "-"),
+        )  # fmt: skip
         for name, unit in units.items()
         for v in [res["summary"][name]]
     ]
-    head = f"{res['best_standing']} of {res['runs']} runs' best motions stand ({res['successes']} runs succeeded)\n\n"
+    head = f"the best motions of the {res['successes']} of {res['runs']} runs that succeeded\n\n"
     return head + _table(("measure", "median", "worst", "people"), rows)
 
 

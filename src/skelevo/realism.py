@@ -201,7 +201,8 @@ def _tone_power(scene: Scene, qpos: np.ndarray, qvel: np.ndarray, controls: np.n
     q = qpos[:, scene.built.actuator_of_qpos]
     dof = model.jnt_dofadr[model.actuator_trnid[:, 0]]
     speed = qvel[:, dof]
-    torque = model.actuator_gainprm[:, 0] * targets + model.actuator_biasprm[:, 1] * q + model.actuator_biasprm[:, 2] * speed
+    gain, bias = model.actuator_gainprm, model.actuator_biasprm  # position servo: kp, [0, -kp, -kv]
+    torque = gain[:, 0] * targets + bias[:, 1] * q + bias[:, 2] * speed
     torque = np.clip(torque, model.actuator_forcerange[:, 0], model.actuator_forcerange[:, 1])
     return np.abs(torque * speed).sum(axis=1)
 

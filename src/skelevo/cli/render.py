@@ -28,6 +28,8 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
     def say(text: str) -> None:
         print(f"skelevo: {text}", flush=True)
 
-    experiment.render_video(args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say, progress=sys.stderr)
+    experiment.render_video(
+        args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say, progress=sys.stderr
+    )
     experiment.write_report(args.run_dir, on_message=say)
     return EXIT_OK
