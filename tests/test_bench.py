@@ -76,3 +76,15 @@ def test_run_times_the_command_with_its_cpu_time_and_the_load_beside_each_repeti
     assert all(cpu > 0 for cpu in res["cpu_s"])  # the child's time is counted, not the parent's
     assert all(len(pair) == 2 for pair in res["load_1min_before_after"])
     assert "CPU time" in bench.run_markdown(res) and "load average" in bench.run_markdown(res)
+
+
+def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_path, capsys):
+    record, table, markdown = _bench(tmp_path, capsys, "realism", "--seeds", "0:1")
+    res = record["results"]
+    [one] = res["per_run"]
+    run_dir = tmp_path / "plain"
+    main(["run", "--seed", "0", "--threads", "1", "--no-render", "--no-export", "--out", str(run_dir)])
+    plain = json.loads((run_dir / "result.json").read_text())
+    assert one["realism"] == plain["best"]["realism"]
+    assert res["summary"]["rise_duration_s"]["median"] == one["realism"]["rise_duration_s"]
+    assert "people" in markdown and markdown == table == record["markdown"]

@@ -8,23 +8,21 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 from chromium import chromium, open_page
-from conftest import require_tool
+from conftest import require_gl, require_tool
 from mp4 import read_mp4
 from PIL import Image
 
 from skelevo.cli import main
+from skelevo.motion import replay_run
 from skelevo.render import (
     FramePool,
     Labels,
-    NoOpenGL,
     RowRenderer,
     annotate,
     colours,
     frame_size,
-    probe_gl,
     render_run,
 )
-from skelevo.replay import replay_run
 
 WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 # Makes EGL find no driver at all, as on a machine without the Debian packages: the real
@@ -32,19 +30,11 @@ WIDTH, FPS, HOLD = 480, 10.0, 1.0  # small and few frames: the tests stay fast
 NO_GL = {"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"}
 
 
-def _gl_available() -> bool:
-    try:
-        probe_gl()
-    except NoOpenGL:
-        return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     """Two iterations of the default experiment with seed 0 (a skeleton stands at the first),
     rendered small by `skelevo render`."""
-    require_tool("OpenGL", _gl_available(), "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+    require_gl()
     out = tmp_path_factory.mktemp("render") / "run"
     base = ["--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
@@ -206,7 +196,7 @@ def motions(run_dir):
 
 def _pictures(motions, workers):
     with FramePool(workers) as pool:
-        return [picture for _, picture in pool.frames(motions, WIDTH, round(HOLD * FPS))]
+        return [picture for _, picture in pool.frames([motions], [None], WIDTH, round(HOLD * FPS))]
 
 
 def test_two_rendering_processes_give_every_frame_byte_for_byte_as_one_process_does(motions, clip_ends):

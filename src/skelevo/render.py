@@ -39,7 +39,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, replay_run, run_config
+from skelevo.motion import RunMotions, replay_run, run_config
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 
 GL_HELP = (
@@ -90,12 +91,12 @@ def skeleton_offset(k: int, population: int) -> np.ndarray:
     return np.array([0.0, (k - (population - 1) / 2) * SPACING, 0.0])
 
 
-def colours(row: dict) -> list[tuple[float, float, float, float]]:
-    """Returns the colour of each skeleton of one history row (1-based indices)."""
-    out = [BLUE] * len(row["skeletons"])
-    for i in row["cloned"]:
-        out[i - 1] = GREEN
-    out[row["best"] - 1] = RED
+def colours(row: IterationRecord) -> list[tuple[float, float, float, float]]:
+    """Returns the colour of each skeleton of one iteration."""
+    out = [BLUE] * len(row.members)
+    for i in row.cloned:
+        out[i] = GREEN
+    out[row.best] = RED
     return out
 
 
@@ -164,7 +165,8 @@ class RowRenderer:
         model.vis.map.fogend = (distance + 6.0) / model.stat.extent
         self.model = model
         self.data = mujoco.MjData(model)
-        per_skeleton = model.ngeom + 3  # its geoms and its three boxes
+        self.boxes = goal.boxes
+        per_skeleton = model.ngeom + len(self.boxes)  # its geoms and its boxes
         try:
             self._renderer = mujoco.Renderer(model, self.height, self.width, max_geom=population * per_skeleton + 8)
         except Exception as exc:
@@ -182,7 +184,6 @@ class RowRenderer:
         self.camera.azimuth, self.camera.elevation = 180.0, ELEVATION  # looking along -x, at their fronts
         self.camera.distance = distance
         self.camera.lookat[:] = [goal.origin[0], goal.origin[1], (VIEW_TOP + VIEW_BOTTOM) / 2]
-        self.boxes = [goal.feet, goal.hips, goal.head]
         self.backdrop = goal.origin[0] - 6.0  # m, x of the wall behind the row
 
     def close(self) -> None:
@@ -256,23 +257,24 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def label_texts(row: dict, iterations: int, width: int, height: int) -> list[tuple]:
-    """Returns the texts of a picture of one iteration (the iteration, how many stand, a
-    legend of the colours, each skeleton's number under it) as (position (x, y) px, text,
-    font, RGB) in drawing order."""
+def label_texts(row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None) -> list:
+    """Returns the texts of a picture of one iteration (the iteration, and the stage's name
+    in a staged run; how many stand; a legend of the colours; each skeleton's number under
+    it) as (position (x, y) px, text, font, RGB) in drawing order."""
     from PIL import Image, ImageDraw
 
     measure = ImageDraw.Draw(Image.new("L", (1, 1)))  # text widths only
-    n = len(row["skeletons"])
+    n = len(row.members)
     size = max(9, round(height * 0.065))  # the text fits above the head boxes
     font = _font(size)
     margin = size // 2
-    standing = sum(bool(s) for s in row["standing"])
+    standing = int(row.standing.sum())
     ink = (20, 20, 20)
-    texts = [
-        ((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", font, ink),
-        ((width // 3, margin // 2), f"standing {standing}/{n}", font, ink),
-    ]
+    label = (
+        f"iteration {row.iteration} of {iterations}" if stage is None else f"{stage}: {row.iteration} of {iterations}"
+    )
+    reached = f"standing {standing}/{n}" if stage is None else f"at goal {standing}/{n}"
+    texts = [((margin, margin // 2), label, font, ink), ((width // 3, margin // 2), reached, font, ink)]
     x = width - margin
     for text, rgba in reversed([("best", RED), ("cloned + mutated", GREEN), ("elite", BLUE)]):
         x -= measure.textlength(text, font=font)
@@ -286,14 +288,14 @@ def label_texts(row: dict, iterations: int, width: int, height: int) -> list[tup
     return texts
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
-    """Returns the picture (height x width x 3 uint8) with the texts of its iteration,
-    drawn by Pillow's ImageDraw.text: the reference that Labels is tested against."""
+def annotate(picture: np.ndarray, row: IterationRecord, iterations: int, stage: str | None = None) -> np.ndarray:
+    """Returns the picture (height x width x 3 uint8) with the texts of its iteration (of
+    stage ``stage``), drawn by Pillow's ImageDraw.text: the reference that Labels is tested against."""
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(picture)
     draw = ImageDraw.Draw(image)
-    for xy, text, font, rgb in label_texts(row, iterations, picture.shape[1], picture.shape[0]):
+    for xy, text, font, rgb in label_texts(row, iterations, picture.shape[1], picture.shape[0], stage):
         draw.text(xy, text, fill=rgb, font=font)
     return np.asarray(image)
 
@@ -306,11 +308,11 @@ class Labels:
     every frame of an iteration. Here each mask is made once (drawn in white on black) and
     filled through per frame: the same fill with the same mask, so the same pixels."""
 
-    def __init__(self, row: dict, iterations: int, width: int, height: int):
+    def __init__(self, row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None):
         from PIL import Image, ImageDraw
 
         self._fills = []
-        for xy, text, font, rgb in label_texts(row, iterations, width, height):
+        for xy, text, font, rgb in label_texts(row, iterations, width, height, stage):
             coverage = Image.new("L", (width, height))
             ImageDraw.Draw(coverage).text(xy, text, fill=255, font=font)
             box = coverage.getbbox()
@@ -328,48 +330,60 @@ class Labels:
 
 
 @dataclass(frozen=True)
-class _Job:
-    """What a process needs to render pictures of a run: picklable, for the workers."""
+class _Part:
+    """What a process needs to render pictures of a run (of one stage): picklable, for the workers."""
 
     model: mujoco.MjModel
     goal: Goal
-    width: int
-    history: list[dict]
+    history: tuple[IterationRecord, ...]
     motions: list[np.ndarray]
     motion_of: np.ndarray
+    stage: str | None  # the stage's name in a staged run
+
+    @classmethod
+    def of(cls, run: RunMotions, stage: str | None) -> _Part:
+        return cls(run.scene.model, run.goal, run.history, run.motions, run.motion_of, stage)
 
 
 class _Painter:
-    """Renders and labels the pictures of a job, one RowRenderer for them all."""
+    """Renders and labels the pictures of a run's parts (stages) at width px, one
+    RowRenderer per part; asked for the pictures in video order."""
 
-    def __init__(self, job: _Job):
-        self.job = job
-        self.renderer = RowRenderer(job.model, job.goal, job.motion_of.shape[1], job.width)
-        self._labels: dict[int, Labels] = {}
+    def __init__(self, parts: list[_Part], width: int):
+        self.parts, self.width = parts, width
+        self._part, self.renderer = None, None
+        self._labels: dict[tuple[int, int], Labels] = {}
 
-    def picture(self, i: int, f: int) -> bytes:
-        """Returns frame f (0-based) of iteration i's rise as raw RGB bytes (height x width x 3)."""
-        job, renderer = self.job, self.renderer
-        motions = [job.motions[m] for m in job.motion_of[i]]
-        if i not in self._labels:
-            self._labels[i] = Labels(job.history[i], len(job.history), renderer.width, renderer.height)
+    def picture(self, p: int, i: int, f: int) -> bytes:
+        """Returns frame f (0-based) of iteration i's rise in part p as raw RGB bytes (height x width x 3)."""
+        part = self.parts[p]
+        if self._part != p:  # the stages follow each other: one renderer at a time
+            self.close()
+            self._part, self.renderer = p, RowRenderer(part.model, part.goal, part.motion_of.shape[1], self.width)
+        renderer = self.renderer
+        if (p, i) not in self._labels:
+            row = part.history[i]
+            self._labels[p, i] = Labels(row, len(part.history), renderer.width, renderer.height, part.stage)
+        motions = [part.motions[m] for m in part.motion_of[i]]
         qpos = np.array([m[min(f, len(m) - 1)] for m in motions])
-        return self._labels[i].draw(renderer.render(qpos, colours(job.history[i])))
+        return self._labels[p, i].draw(renderer.render(qpos, colours(part.history[i])))
 
     def close(self) -> None:
-        self.renderer.close()
+        if self.renderer is not None:
+            self.renderer.close()
+        self._part, self.renderer = None, None
 
 
 def _render_worker() -> None:
-    """A rendering process (``FramePool``): reads a pickled (job, [(i, f), ...]) from stdin
-    and writes each picture's raw bytes, in order, to stdout; fails with a line on stderr."""
+    """A rendering process (``FramePool``): reads a pickled (parts, width, [(p, i, f), ...])
+    from stdin and writes each picture's raw bytes, in order, to stdout; fails with a line on stderr."""
     frames_out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything a library prints goes to stderr, never among the frames
-    job, frames = pickle.load(sys.stdin.buffer)
-    painter = _Painter(job)
+    parts, width, frames = pickle.load(sys.stdin.buffer)
+    painter = _Painter(parts, width)
     try:
-        for i, f in frames:
-            frames_out.write(painter.picture(i, f))
+        for p, i, f in frames:
+            frames_out.write(painter.picture(p, i, f))
         frames_out.flush()
     except BrokenPipeError:
         pass  # the parent stopped early (an error of its own, Ctrl-C): nothing to tell
@@ -406,25 +420,27 @@ class FramePool:
             self.close()
             raise
 
-    def frames(self, run: RunMotions, width: int, hold: int):
-        """Yields (iteration (0-based), raw RGB bytes (height x width x 3)) for each frame
-        of the video in order: each iteration's rise until its slowest skeleton rests,
-        then its final poses for hold more frames."""
-        job = _Job(run.scene.model, run.goal, width, run.history, run.motions, run.motion_of)
-        longest = [max(len(run.motions[m]) for m in row) for row in run.motion_of]
-        distinct = [(i, f) for i, n in enumerate(longest) for f in range(n)]
+    def frames(self, runs: list[RunMotions], stages: list[str | None], width: int, hold: int):
+        """Yields (row of the film strip (0-based), raw RGB bytes (height x width x 3)) for
+        each frame of the video in order: run after run (of a staged run: stage after
+        stage, named by stages; else one run and [None]), each iteration's rise until its
+        slowest skeleton rests, then its final poses for hold more frames."""
+        parts = [_Part.of(run, name) for run, name in zip(runs, stages, strict=True)]
+        longest = [max(len(part.motions[m]) for m in row) for part in parts for row in part.motion_of]
+        rows = [(p, i) for p, part in enumerate(parts) for i in range(len(part.history))]
+        distinct = [(p, i, f) for (p, i), n in zip(rows, longest, strict=True) for f in range(n)]
         if self.workers == 1:
-            painter = _Painter(job)
+            painter = _Painter(parts, width)
             try:
                 yield from self._in_order(longest, hold, lambda j: painter.picture(*distinct[j]))
             finally:
                 painter.close()
             return
-        width, height = frame_size(width, run.motion_of.shape[1])
-        nbytes = width * height * 3
+        size = frame_size(width, parts[0].motion_of.shape[1])
+        nbytes = size[0] * size[1] * 3
         for k, process in enumerate(self._processes):
             try:
-                pickle.dump((job, distinct[k :: self.workers]), process.stdin)
+                pickle.dump((parts, width, distinct[k :: self.workers]), process.stdin)
                 process.stdin.close()
             except BrokenPipeError:
                 pass  # it failed at start; reading from it says why
@@ -493,8 +509,9 @@ def render_run(
     second of the video, which plays the motion in real time. hold: seconds each
     iteration's final poses stay on screen. threads: for the re-simulation (default: the
     run's config; 0: one per core). workers: processes that render the frames (default:
-    as many as threads); the frames are the same for any number. Raises NoOpenGL before
-    any simulation or file when there is no OpenGL.
+    as many as threads); the frames are the same for any number. A staged run plays every
+    stage's iterations in turn. Raises NoOpenGL before any simulation or file when there
+    is no OpenGL.
     """
     import imageio_ffmpeg
 
@@ -505,14 +522,17 @@ def render_run(
         threads = run_config(run_dir).threads
     if workers is None:
         workers = threads or os.cpu_count() or 1
+    stages = RunRecord.load(run_dir).stages
+    names = [s.name for s in stages] or [None]
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
     out, tmp = run_dir / "run.mp4", run_dir / f".run.mp4.{secrets.token_hex(4)}.tmp"
     with FramePool(workers) as pool:
-        run = replay_run(run_dir, fps, threads=threads)
-        population = run.motion_of.shape[1]
+        # A staged run: each stage's iterations in turn, each stage with its own scene and goal.
+        stage_indices = range(len(stages)) if stages else [None]
+        runs = [replay_run(run_dir, fps, threads=threads, stage=k) for k in stage_indices]
         held = round(hold * fps)
-        plan = [max(len(run.motions[m]) for m in row) + held for row in run.motion_of]
-        size = frame_size(width, population)
+        plan = [max(len(run.motions[m]) for m in row) + held for run in runs for row in run.motion_of]
+        size = frame_size(width, runs[0].motion_of.shape[1])
         bar = Progress(sum(plan), f"skelevo: rendering {out}", progress)
         writer = imageio_ffmpeg.write_frames(
             str(tmp),
@@ -528,7 +548,7 @@ def render_run(
         last: dict[int, bytes] = {}
         try:
             writer.send(None)
-            for i, picture in pool.frames(run, width, held):
+            for i, picture in pool.frames(runs, names, width, held):
                 writer.send(picture)
                 last[i] = picture
                 bar.advance()

@@ -1,0 +1,143 @@
+"""Exports: a skeleton's whole motion (lying, seated, rising, standing) as animation files.
+
+``export_motion(run_dir)`` replays the best skeleton of a finished run (or any one, at
+any iteration), takes its bone transforms at a fixed frame rate through
+``mj_kinematics`` (``pose_track``), and writes ``best.bvh`` and ``best.glb`` into the
+run directory. Both are Y-up, in metres, the character facing +Z.
+``export_population(run_dir)`` writes a whole iteration side by side as one .glb
+(``export_populations``: several iterations, each distinct genome simulated once).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from skelevo.errors import ConfigError
+from skelevo.exports.bvh import bvh_text
+from skelevo.exports.gltf import Actor, glb_bytes
+from skelevo.exports.pose_track import PoseTrack, pose_track
+from skelevo.motion import Replayed, frames_at, replay_members, replay_pairs, staged_motion
+from skelevo.record import RunRecord
+from skelevo.results import write_atomic
+
+FRAME_RATES = (30, 60)  # frames per second the exports offer
+
+
+@dataclass(frozen=True)
+class Export:
+    """What an export wrote: file paths and sizes (bytes), frames, fps, seconds taken."""
+
+    files: dict[str, int]
+    frames: int
+    fps: int
+    standing: bool
+    seconds: float
+
+
+def motion_tracks(run_dir: Path, members: list[int | None], iteration: int | None = None, fps: int = 30):
+    """Returns ([(pose track, motion) per member], the skeleton's bones) of some members
+    of the population (1-based; None: the best) at an iteration (1-based; default the
+    last) of a finished run, replayed in one batch."""
+    if fps not in FRAME_RATES:
+        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    replayed = replay_members(run_dir, members, iteration)
+    built = replayed.scene.built
+    return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
+
+
+def export_motion(
+    run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
+) -> Export:
+    """Writes <name>.bvh and <name>.glb of one member's motion (1-based; default the
+    best) at an iteration (1-based; default the last) into run_dir."""
+    started = time.perf_counter()
+    run_dir = Path(run_dir)
+    if RunRecord.load(run_dir).stages:  # a staged run: the stages' best motions in sequence
+        if member is not None or iteration is not None:
+            raise ConfigError(
+                "a staged run exports the best of each stage in sequence; leave out {member} and {iteration}",
+                mentions=("member", "iteration"),
+            )
+        if fps not in FRAME_RATES:
+            raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+        motion = staged_motion(run_dir)
+        built = replay_members(run_dir, [None], None, stage=0).scene.built
+        track, bones = pose_track(built, frames_at(motion, fps), fps), built.skeleton
+    else:
+        [(track, motion)], bones = motion_tracks(run_dir, [member], iteration, fps)
+    files = {
+        run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
+        run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),
+    }
+    for path, data in files.items():
+        write_atomic(path, data)
+    return Export(
+        files={str(path): len(data) for path, data in files.items()},
+        frames=track.frames,
+        fps=fps,
+        standing=motion.standing,
+        seconds=time.perf_counter() - started,
+    )
+
+
+def export_population(run_dir: Path, iteration: int | None = None, fps: int = 30, spacing: float = 1.0) -> Export:
+    """Writes population-<iteration>.glb: every skeleton of an iteration (default the
+    last) side by side, skeleton 1 on the left seen from the front, spacing metres apart
+    along X, all in one animation."""
+    iteration = RunRecord.load(Path(run_dir)).iteration(iteration).iteration
+    return export_populations(run_dir, [iteration], fps, spacing)[0][0]
+
+
+def population_shift(k: int, population: int, spacing: float = 1.0) -> tuple[float, float, float]:
+    """Returns where skeleton k (0-based) of a population glb stands, Y-up metres: the row
+    along X centred on 0, skeleton 1 at -X (on the left seen from the front, +Z)."""
+    return ((k - (population - 1) / 2) * spacing, 0.0, 0.0)
+
+
+def export_populations(
+    run_dir: Path, iterations: list[int], fps: int = 30, spacing: float = 1.0, threads: int | None = 1
+) -> tuple[list[Export], Replayed]:
+    """Writes population-<i>.glb of each iteration i (1-based) as ``export_population``
+    does, simulating each distinct genome once for all of them on threads native threads
+    (None: the run config's); returns one Export each and the replay (its scene and goal)."""
+    started = time.perf_counter()
+    run_dir = Path(run_dir)
+    if fps not in FRAME_RATES:
+        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    n = RunRecord.load(run_dir).population
+    replayed = replay_pairs(run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads)
+    built = replayed.scene.built
+    exports = []
+    for j, iteration in enumerate(iterations):
+        motions = replayed.motions[j * n : (j + 1) * n]
+        tracks = [pose_track(built, frames_at(m, fps), fps) for m in motions]
+        actors = [
+            Actor(track, built.skeleton, prefix=f"{k + 1}:", shift=population_shift(k, n, spacing))  # left is +X
+            for k, track in enumerate(tracks)
+        ]
+        path = run_dir / f"population-{iteration}.glb"
+        data = glb_bytes(actors, animation=f"iteration {iteration}")
+        write_atomic(path, data)
+        exports.append(
+            Export(
+                files={str(path): len(data)},
+                frames=max(track.frames for track in tracks),
+                fps=fps,
+                standing=all(m.standing for m in motions),
+                seconds=time.perf_counter() - started,
+            )
+        )
+    return exports, replayed
+
+
+__all__ = [
+    "Export",
+    "PoseTrack",
+    "export_motion",
+    "export_population",
+    "export_populations",
+    "motion_tracks",
+    "population_shift",
+]

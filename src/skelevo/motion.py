@@ -1,0 +1,244 @@
+"""Replaying a skeleton's motion exactly from a run directory.
+
+A run directory holds the config used (``config.toml``), the seated start state
+(``seated_state.npy``) and every skeleton's forces (``result.json``, read as a
+``skelevo.record.RunRecord``). The simulation is
+deterministic and independent of batch and thread, so simulating the same forces from
+the same state gives the same motion, bit for bit (same MuJoCo version and machine).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skelevo.config import Config
+from skelevo.errors import ConfigError
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.fitness import Goal
+from skelevo.record import IterationRecord, RunRecord
+from skelevo.rundir import stored_config
+from skelevo.simulation import Scene
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A whole motion at the physics timestep.
+
+    qpos: (frames x nq): the scripted lying-to-seated motion, then the evolved rise
+    until settled. rise_start: index of the first frame of the rise. timestep: s.
+    """
+
+    qpos: np.ndarray
+    rise_start: int
+    timestep: float
+    forces: np.ndarray
+    fitness: float
+    standing: bool
+
+
+def run_config(run_dir: Path) -> Config:
+    """Returns the config a run used, with the skeleton file stored beside it (the
+    skeleton as it was when the run was made)."""
+    config = stored_config(run_dir)
+    if (Path(run_dir) / "skeleton.toml").is_file():
+        config = config.model_copy(update={"skeleton": str(Path(run_dir) / "skeleton.toml")})
+    return config
+
+
+def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -> tuple[RunRecord, Evaluator]:
+    """Returns the record of a finished run and an evaluator of its config and skeleton
+    (threads: None for the config's), checked to start from the run's stored seated
+    state. For a staged run, the evaluator is stage ``stage``'s (0-based; default the last
+    stage run), checked to start from the stored start of that stage (its iterations:
+    ``RunRecord.history_of(stage)``). The caller closes the evaluator."""
+    run_dir = Path(run_dir)
+    result = RunRecord.load(run_dir)
+    config = run_config(run_dir)
+    try:
+        stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
+    start = None
+    k = result.stage_index(stage)
+    if k is not None:
+        from skelevo.config import stage_config
+        from skelevo.stages import chained_starts
+
+        start = chained_starts(config, result.stages[: k + 1], run_dir, threads)[k]
+        config = stage_config(config, k)
+    evaluator = Evaluator(config, threads=threads, start=start)
+    if start is None:
+        seated = evaluator.scene.seated_state
+        if stored.shape != seated.shape or not np.array_equal(stored, seated):
+            evaluator.close()
+            raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
+    return result, evaluator
+
+
+def _run_forces(run_dir: Path, forces: np.ndarray, size: int) -> np.ndarray:
+    if forces.shape != (size,):
+        n = forces.shape[-1] if forces.ndim else 0
+        raise ConfigError(f"{run_dir}: result.json has {n} forces per skeleton, the config {size} active bones")
+    return forces
+
+
+@dataclass(frozen=True)
+class Replayed:
+    """Motions replayed from a run directory, with the scene and goal they ran in."""
+
+    motions: list[Motion]
+    scene: Scene
+    goal: Goal
+
+
+def replay_members(
+    run_dir: Path, members: Sequence[int | None], iteration: int | None = None, stage: int | None = None
+) -> Replayed:
+    """Returns the motions of some members (1-based; None: the best) at an iteration
+    (1-based; default the last) of a finished run (of a staged run: of stage ``stage``,
+    0-based, default the last run), simulated in one batch."""
+    iteration = RunRecord.load(Path(run_dir)).iteration(iteration, stage).iteration
+    return replay_pairs(run_dir, [(iteration, number) for number in members], stage=stage)
+
+
+def replay_pairs(
+    run_dir: Path, pairs: Sequence[tuple[int, int | None]], threads: int | None = 1, stage: int | None = None
+) -> Replayed:
+    """Returns the motions of (iteration, member) pairs of a finished run (both 1-based;
+    member None: that iteration's best; of a staged run: of stage ``stage``, 0-based,
+    default the last run), simulated in one batch, each distinct genome once (an elite
+    is the same genome at every iteration it survives), on threads native threads (None:
+    the run config's)."""
+    run_dir = Path(run_dir)
+    record = RunRecord.load(run_dir)
+    chosen = [record.member(number, iteration, stage) for iteration, number in pairs]  # bad numbers fail first
+    _, evaluator = open_run(run_dir, threads, stage)
+    with evaluator:
+        scene = evaluator.scene
+        forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
+        distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, distinct, keep_trajectory=True)
+    nq = scene.model.nq
+    motions = [
+        Motion(
+            qpos=_until_finite(np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]])),
+            rise_start=len(scene.script),
+            timestep=scene.timestep,
+            forces=distinct[j],
+            fitness=float(fitness.psi[j]),
+            standing=bool(fitness.standing[j]),
+        )
+        for j in range(len(distinct))
+    ]
+    return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
+
+
+def _until_finite(qpos: np.ndarray) -> np.ndarray:
+    """Returns the rows of qpos (frames x nq) before the first non-finite one: a diverged
+    body until it blew up (the exports cannot hold NaN)."""
+    finite = np.isfinite(qpos).all(axis=1)
+    return qpos if finite.all() else qpos[: int(np.argmin(finite))]
+
+
+def replay(run_dir: Path, member: int | None = None, iteration: int | None = None) -> Motion:
+    """Returns the motion of one member (1-based; default the best) at an iteration
+    (1-based; default the last) of a finished run. Of a staged run with neither given:
+    the whole motion, every stage's best in sequence (``staged_motion``)."""
+    if member is None and iteration is None and RunRecord.load(Path(run_dir)).stages:
+        return staged_motion(run_dir)
+    return replay_members(run_dir, [member], iteration).motions[0]
+
+
+def staged_motion(run_dir: Path) -> Motion:
+    """Returns the whole motion of a staged run: the best skeleton of each stage's last
+    iteration, from that stage's start until it settled, stage after stage (each stage
+    starts where the one before ended), (frames x nq) at the physics timestep."""
+    stages = RunRecord.load(Path(run_dir)).stages
+    motions = [replay_members(run_dir, [None], None, stage=k).motions[0] for k in range(len(stages))]
+    return Motion(
+        qpos=np.vstack([m.qpos for m in motions]),
+        rise_start=motions[0].rise_start,
+        timestep=motions[0].timestep,
+        forces=np.concatenate([m.forces for m in motions]),
+        fitness=motions[-1].fitness,
+        standing=motions[-1].standing,
+    )
+
+
+def frames_at(motion: Motion, fps: float) -> np.ndarray:
+    """Returns the motion's qpos at t = k / fps (k = 0, 1, ... up to its end), each from
+    the nearest physics step (at most half a step off), (frames x nq)."""
+    duration = (len(motion.qpos) - 1) * motion.timestep
+    times = np.arange(int(np.floor(duration * fps + 1e-9)) + 1) / fps
+    steps = np.minimum(np.rint(times / motion.timestep).astype(int), len(motion.qpos) - 1)
+    return motion.qpos[steps]
+
+
+@dataclass(frozen=True)
+class RunMotions:
+    """Every skeleton's rise at every iteration of a run, sampled at ``fps`` (frames/s).
+
+    motions: one (frames x nq) qpos array per distinct genome of the run: the seated
+    start, the rise until the skeleton came to rest, then its final pose as last frame.
+    motion_of: (iterations x population) index into motions of each skeleton (0-based).
+    history: the run's iterations (indices 0-based, see ``skelevo.record``).
+    """
+
+    history: tuple[IterationRecord, ...]
+    scene: Scene
+    goal: Goal
+    fps: float
+    motions: list[np.ndarray]
+    motion_of: np.ndarray
+
+
+def replay_run(
+    run_dir: Path, fps: float, threads: int | None = None, batch: int = 16, stage: int | None = None
+) -> RunMotions:
+    """Returns the motions of a whole run (of a staged run: of one stage, 0-based, default
+    the last run), simulating each distinct genome once (elites repeat across iterations);
+    checks that each replay has the fitness the run recorded."""
+    run_dir = Path(run_dir)
+    result, evaluator = open_run(run_dir, threads, stage)
+    with evaluator:
+        scene = evaluator.scene
+        distinct: dict[bytes, int] = {}
+        genomes: list[np.ndarray] = []
+        recorded: list[float] = []
+        motion_of = []
+        history = result.history_of(stage)
+        for row in history:
+            indices = []
+            for member in row.members:
+                forces = _run_forces(run_dir, member.forces, scene.plan.size)
+                if forces.tobytes() not in distinct:
+                    distinct[forces.tobytes()] = len(genomes)
+                    genomes.append(forces)
+                    recorded.append(member.fitness)
+                indices.append(distinct[forces.tobytes()])
+            motion_of.append(indices)
+        motions = []
+        for start in range(0, len(genomes), batch):
+            chunk = np.array(genomes[start : start + batch])
+            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, chunk, keep_trajectory=True)
+            if not np.array_equal(fitness.psi, recorded[start : start + batch]):
+                raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
+            for trajectory, settled in zip(outcome.trajectory, outcome.settled, strict=True):
+                motions.append(_rise_frames(scene, trajectory, bool(settled), fps))
+    return RunMotions(history, scene, evaluator.goal, fps, motions, np.array(motion_of))
+
+
+def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float) -> np.ndarray:
+    """Returns qpos at fps from the seated state until the body came to rest (the start of
+    its last physics.static_time when settled), then the final qpos. (frames x nq)."""
+    nq, h = scene.model.nq, scene.timestep
+    qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
+    qpos = _until_finite(qpos)
+    still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
+    rest = max(0, len(qpos) - still)
+    steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)
+    return np.vstack([qpos[steps], qpos[-1:]])

@@ -1,0 +1,299 @@
+"""Staged tasks: a start and stages learned one after the other, each stage starting
+where the best of the one before came to rest; resumable, replayable, checked.
+
+The runs use the shipped `supine` task (sit, crouch, stand) with a small population and
+few iterations: stage 1 (lying -> sit) is learned, the run ends in stage 2.
+"""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import skelevo
+from skelevo.cli import main
+from skelevo.config import PARTS, load_config, stage_config, with_overrides
+from skelevo.errors import ConfigError
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.motion import open_run
+from skelevo.parts import resolve_parts
+from skelevo.skeleton import load_skeleton, skeleton_text
+from skelevo.stages import checkpoint_name, stage_index
+
+QUICK_SUPINE = """\
+task = "supine"
+seed = 0
+threads = 1
+[evolution]
+population = 6
+max_iterations = 4
+"""
+AFTER_RUN_OFF = ["--no-render", "--no-export"]
+
+
+def _result(run_dir):
+    """Returns result.json without what may differ between runs: timings, machine, threads."""
+    record = json.loads((run_dir / "result.json").read_text())
+    record.pop("timings")
+    record.pop("machine")
+    record["config"].pop("threads")
+    return record
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """The quick staged config and its uninterrupted run: (config path, run directory)."""
+    folder = tmp_path_factory.mktemp("staged")
+    config = folder / "quick.toml"
+    config.write_text(QUICK_SUPINE)
+    main(["run", "--config", str(config), "--out", str(folder / "reference"), *AFTER_RUN_OFF])
+    return config, folder / "reference"
+
+
+def test_the_supine_task_is_three_stages_each_a_whole_config():
+    config = load_config(task="supine")
+    assert [s.name for s in config.stages] == ["sit", "crouch", "stand"]
+    sit, crouch, stand = (stage_config(config, k) for k in range(3))
+    assert sit.physics.static_time == 1.0 and sit.forces.propagation == "bone"
+    assert crouch.forces.tau == 1.5 and crouch.fitness.goal.contacts == ["feet", "hands"]
+    assert stand.fitness.goal is None and stand.physics.static_time == 5.0  # the paper's B1-B3, 5 s
+    assert stand.forces.propagation == "descendants"  # what a stage does not set is the task's
+
+
+def test_what_the_user_sets_applies_to_every_stage_over_what_a_stage_sets():
+    config = with_overrides(load_config(task="supine"), {"forces": {"tau": 0.2}}, "command line")
+    assert [stage_config(config, k).forces.tau for k in range(3)] == [0.2, 0.2, 0.2]
+
+
+def test_a_task_without_stages_reads_and_dumps_as_before():
+    config = load_config()
+    assert config.stages == [] and "stages" not in config.model_dump() and "start" not in config.model_dump()
+
+
+def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_hands(tmp_path):
+    skeleton = load_skeleton("adult-male-neck")
+    parts = resolve_parts(skeleton)
+    assert set(parts) == set(PARTS)
+    assert parts["knees"].bones == ("L-LowerLeg", "R-LowerLeg")  # the knee ends of the thighs
+    assert parts["elbows"].bones == ("L-LowerArm", "R-LowerArm")
+    assert parts["trunk"].bones == ("Spine1", "Spine2", "Spine3")  # not the Neck
+    text = tmp_path / "old.skeleton.toml"
+    text.write_text(skeleton_text("adult-male").replace('hands = ["L-Hand", "R-Hand"]\n', ""))
+    assert load_skeleton(str(text)).hands == ("L-Hand", "R-Hand")
+
+
+@pytest.mark.parametrize(
+    "task, expected",
+    [
+        ("stages = []\n", "stages (line 1): a task needs at least one [[stages]] table"),
+        ('[[stages]]\nname = "sit"\n[stages.goal]\ncontacts = ["wings"]\n', "stages[1].goal.contacts.0 (line 4)"),
+        ('[[stages]]\nname = "up"\n[stages.goal]\nhead = { z = [1.1, 1.3] }\n', "above what any body reaches"),
+        (
+            '[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n',
+            "bad.task.toml: stages[1].key_pose.joints (line 3): unknown joint",
+        ),
+    ],
+    ids=["empty-stages", "unknown-contact-part", "head-above-stature", "unknown-key-pose-joint"],
+)
+def test_a_bad_task_file_is_one_line_naming_file_and_key_exit_two(task, expected, tmp_path, capfd):
+    path = tmp_path / "bad.task.toml"
+    path.write_text(task)
+    status = main(["run", "--task", str(path), "--out", str(tmp_path / "run"), *AFTER_RUN_OFF])
+    err = capfd.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and expected in err, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_papers_operators_seat_the_lying_skeletons_in_a_few_iterations(quick):
+    sit = _result(quick[1])["stages"][0]
+    assert sit["name"] == "sit" and sit["success"] and sit["iterations"] <= 4
+    assert all(sit["history"][-1]["standing"])  # every skeleton reached the sit's goal
+
+
+def test_a_stage_starts_where_the_best_of_the_stage_before_came_to_rest(quick):
+    config_path, run_dir = quick
+    record = _result(run_dir)
+    config = with_overrides(load_config(config_path), {}, "test")
+    best = np.array(record["stages"][0]["best"]["forces_Ns"])
+    with Evaluator(stage_config(config, 0), threads=1) as sit:
+        fitness, outcome = evaluate(sit.simulator, sit.goal, best[None])
+    assert fitness.psi[0] == 0 and outcome.settled[0]
+    end = outcome.final_state[0].copy()
+    end[0] = 0.0  # the next stage's clock starts at 0
+    assert np.array_equal(np.load(run_dir / "stage-2-start.npy"), end)
+
+
+def test_replay_of_a_staged_run_regenerates_and_checks_its_stored_stage_starts(quick, tmp_path):
+    run_dir = quick[1]
+    record, evaluator = open_run(run_dir, stage=1)
+    with evaluator:
+        assert np.array_equal(evaluator.scene.seated_state, np.load(run_dir / "stage-2-start.npy"))
+    stored = _result(run_dir)["stages"][1]["history"]
+    assert [row.iteration for row in record.history_of(1)] == [row["iteration"] for row in stored]
+    assert [row.best + 1 for row in record.history_of(1)] == [row["best"] for row in stored]
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    for f in run_dir.iterdir():
+        (damaged / f.name).write_bytes(f.read_bytes())
+    start = np.load(damaged / "stage-2-start.npy")
+    start[3] += 1e-9
+    np.save(damaged / "stage-2-start.npy", start)
+    with pytest.raises(ConfigError, match="stage-2-start.npy: differs"):
+        open_run(damaged, stage=1)
+
+
+def test_a_staged_run_killed_in_stage_2_resumes_to_the_uninterrupted_result(quick, tmp_path):
+    config, reference = quick
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "skelevo.cli", "run", "--config", str(config), "--out", str(out), *AFTER_RUN_OFF]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not (out / checkpoint_name(1)).exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed in stage 2"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "result.json").exists()
+    main(["run", "--resume", str(out), *AFTER_RUN_OFF])
+    assert _result(out) == _result(reference)
+
+
+def test_the_library_runs_a_staged_task_as_the_cli_does_with_every_stage_typed_in_its_record(quick, tmp_path):
+    config, reference = quick
+    run = skelevo.run(config, out=tmp_path / "library", render=False, export=False)
+    assert _result(run.directory) == _result(reference)
+    record = run.record
+    assert [s.name for s in record.stages] == ["sit", "crouch"] and record.failed_stage == "crouch"
+    assert record.history is record.stages[-1].history  # what replay, export and render read by default
+    assert sum(s.iterations for s in record.stages) == record.iterations == run.iterations
+    sit = record.stages[0]
+    assert sit.success and sit.best.standing and sit.standing_at_end == record.population
+    assert record.best is record.stages[-1].best
+    measured = record.document["best"]["realism"]  # of the last stage's best, the end of the exported motion
+    assert measured is None or measured["rise_duration_s"] >= 0
+
+
+def test_bench_realism_of_a_staged_task_measures_the_last_stages_best_as_the_run_records_it(quick):
+    from skelevo.bench import realism_one
+
+    one = realism_one(load_config(quick[0]), seed=0, threads=1)
+    recorded = _result(quick[1])
+    assert json.loads(json.dumps(one["realism"])) == recorded["best"]["realism"]  # as result.json holds it
+    assert (one["success"], one["iterations"]) == (recorded["success"], recorded["iterations"])
+
+
+def test_a_staged_run_of_the_library_names_its_arguments_not_flags(quick, tmp_path):
+    with pytest.raises(ConfigError) as error:
+        skelevo.run(quick[0], out=tmp_path / "ray", backend="ray", render=False, export=False)
+    assert error.value.field == "backend" and "--" not in str(error.value) and not (tmp_path / "ray").exists()
+    with pytest.raises(ConfigError) as error:
+        skelevo.replay(quick[1], member=0)
+    assert error.value.field == "member"
+    with pytest.raises(ConfigError) as error:
+        stage_index(load_config(task="supine"), "lie")
+    assert (
+        error.value.field == "stage"
+        and str(error.value) == "stage lie: the task's stages are 1..3 or sit, crouch, stand"
+    )
+
+
+def test_evaluate_measures_one_stage_from_its_start(quick, tmp_path, capsys):
+    out = tmp_path / "crouch.json"
+    assert main(["evaluate", "--task", "supine", "--stage", "crouch", "--from", str(quick[1]),
+                 "--random", "3", "--threads", "1", "--out", str(out)]) == 0  # fmt: skip
+    report = json.loads(out.read_text())
+    assert report["summary"]["stage"] == "crouch" and not report["summary"]["zero_stands"]
+
+
+def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tmp_path):
+    from conftest import require_tool
+
+    from skelevo.exports import export_motion
+    from skelevo.motion import replay, replay_members
+    from skelevo.render import NoOpenGL, probe_gl, render_run
+    from skelevo.view3d import view_data
+
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for f in quick[1].iterdir():
+        (copy / f.name).write_bytes(f.read_bytes())
+    motion = replay(copy)  # the stages' best motions in sequence
+    stages = [replay_members(copy, [None], stage=k).motions[0] for k in range(2)]
+    assert np.array_equal(motion.qpos, np.vstack([m.qpos for m in stages]))
+    # stage 2 begins one physics step after where stage 1's best came to rest
+    nq = stages[0].qpos.shape[1]
+    step = np.abs(stages[1].qpos[0] - np.load(copy / "stage-2-start.npy")[1 : 1 + nq]).max()
+    assert step < 0.01
+    done = export_motion(copy)
+    assert done.frames == len(np.arange(0, (len(motion.qpos) - 1) * motion.timestep + 1e-9, 1 / 30))
+    # the report's 3D view: the last stage's populations (with its goal's regions) and the whole motion
+    view = view_data(copy)
+    last = _result(copy)["stages"][-1]
+    assert [c["name"] for c in view["choices"][:-1]] == [
+        f"iteration {i}: the population" for i in range(1, last["iterations"] + 1)
+    ]
+    goal = replay_members(copy, [None]).goal
+    assert len(view["choices"][0]["boxes"]) == len(goal.boxes) * len(last["history"][0]["skeletons"])
+    try:
+        probe_gl()
+    except NoOpenGL:
+        require_tool("OpenGL", False, "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0")
+    rendered = render_run(copy, width=96, fps=4.0, hold=0.25, threads=1)
+    iterations = sum(s["iterations"] for s in _result(copy)["stages"])
+    assert len(rendered.frames_per_iteration) == iterations
+    strip = np.asarray(Image.open(copy / "filmstrip.png"))
+    assert strip.shape[0] == iterations * rendered.height
+    alone = [(copy / name).read_bytes() for name in ("run.mp4", "filmstrip.png")]
+    render_run(copy, width=96, fps=4.0, hold=0.25, threads=1, workers=2)  # the stages' frames shared by two processes
+    assert [(copy / name).read_bytes() for name in ("run.mp4", "filmstrip.png")] == alone
+
+
+def test_the_default_experiment_runs_as_before_stages_existed(tmp_path):
+    # Seed 0 of the default experiment, measured on this code before the stages were
+    # added: every skeleton stands after 7 iterations and 21 evaluations.
+    out = tmp_path / "default"
+    assert main(["run", "--seed", "0", "--threads", "1", "--out", str(out), *AFTER_RUN_OFF]) == 0
+    record = json.loads((out / "result.json").read_text())
+    assert (record["iterations"], record["evaluations"]) == (7, 21)
+    assert "stages" not in record and "stages" not in record["config"]
+    assert not list(out.glob("stage-*"))
+
+
+def _state_of(scene, qpos):
+    """Returns the mjSTATE_FULLPHYSICS of a body at rest in the pose qpos, (1 x nstate)."""
+    import mujoco
+
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = qpos
+    state = np.empty(mujoco.mj_stateSize(scene.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(scene.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return state[None]
+
+
+def test_a_stage_goal_scores_the_distance_to_each_region_and_the_height_of_each_contact():
+    from skelevo.fitness import make_goal, stage_distances
+    from skelevo.model import pose_qpos
+
+    config = load_config(task="supine")
+    with Evaluator(config, threads=1) as sit:  # a staged config's evaluator is its first stage's
+        scene, goal = sit.scene, sit.goal
+        standing = pose_qpos(scene.built, {})  # upright, feet flat on the floor
+        goal.reader.pose(standing)
+        hips_z, head_z = goal.reader.points("hips")[0, 2], goal.reader.points("head")[0, 2]
+        regions, contacts = stage_distances(scene, goal, _state_of(scene, standing))
+        # the head is inside its region (>= 0.37 x stature); the hips are far above theirs
+        assert head_z > 0.37 * scene.built.skeleton.stature
+        assert regions[0] == pytest.approx(hips_z - 0.214 * scene.built.standing_hip_height)
+        assert contacts[0] == 0  # the sit asks for no contact
+    with Evaluator(stage_config(config, 1), threads=1) as crouch:  # its goal; no matter where it starts
+        crouch_goal = make_goal(crouch.scene)
+    _, contacts = stage_distances(scene, crouch_goal, _state_of(scene, standing))
+    crouch_goal.reader.pose(standing)
+    hands = crouch_goal.reader.floor_gaps("hands").max()
+    assert crouch_goal.reader.floor_gaps("feet").max() == pytest.approx(0, abs=1e-6)  # flat feet touch
+    assert contacts[0] == pytest.approx(hands - 0.03)  # only the hands hanging at the sides count
