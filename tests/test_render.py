@@ -12,8 +12,10 @@ from conftest import require_gl, require_tool
 from mp4 import read_mp4
 from PIL import Image
 
+from skelevo import motion, view3d
 from skelevo.cli import main
 from skelevo.motion import replay_run
+from skelevo.record import RunRecord
 from skelevo.render import (
     FramePool,
     Labels,
@@ -247,3 +249,33 @@ def test_a_rendering_process_that_fails_says_why_and_leaves_the_run_directory_as
         render_run(copy, width=WIDTH, fps=FPS, workers=2)
     assert sorted(p.name for p in copy.iterdir()) == before  # no half-written video, nothing left over
     assert (copy / "run.mp4").read_bytes() == (run_dir / "run.mp4").read_bytes()
+
+
+def test_skelevo_run_simulates_each_genome_once_for_its_video_and_3d_view_and_writes_what_each_writes_alone(
+    tmp_path, monkeypatch
+):
+    require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
+    simulated = []  # genomes replayed with their trajectories after the evolution, per batch
+    evaluate = motion.evaluate
+
+    def counted(simulator, goal, genomes, keep_trajectory=False):
+        simulated.append(len(genomes))
+        return evaluate(simulator, goal, genomes, keep_trajectory=keep_trajectory)
+
+    monkeypatch.setattr(motion, "evaluate", counted)
+    out = tmp_path / "run"
+    assert main(["run", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]) in (0, 1)
+    history = RunRecord.load(out).history
+    distinct = np.unique([member.forces for row in history for member in row.members], axis=0)
+    assert sum(simulated) == len(distinct) + 1  # the video's and the view's once, the best's export once more
+    glbs = sorted(out.glob("population-*.glb"))
+    assert [p.name for p in glbs] == [f"population-{i}.glb" for i in range(1, len(history) + 1)]
+    alone = tmp_path / "alone"
+    shutil.copytree(out, alone)
+    for name in ("run.mp4", "filmstrip.png", "report.html", *(p.name for p in glbs)):
+        (alone / name).unlink()
+    for i in range(1, len(history) + 1):
+        assert main(["export", str(alone), "--population", "--iteration", str(i)]) == 0
+    render_run(alone, threads=2)  # the video as `skelevo render` writes it, at skelevo run's size and rate
+    for name in ("run.mp4", "filmstrip.png", *(p.name for p in glbs)):
+        assert (alone / name).read_bytes() == (out / name).read_bytes(), name

@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # heavy (MuJoCo): imported when used
     from skelevo.evolution import EvolutionResult
     from skelevo.exports import Export
     from skelevo.fitness import Fitness
-    from skelevo.motion import Motion
+    from skelevo.motion import Motion, RunSimulations
     from skelevo.optimizers import Optimizer
 
 BONE_SCREEN = "bone_screen.json"  # what the bone screen chose and spent, in the run directory
@@ -299,16 +299,23 @@ def run(
     if export:
         _export_best(directory, warning)
     say(f"{_verdict(done)}; wrote {directory / 'result.json'}")
+    from skelevo.motion import RunSimulations
+
+    # The video and the report's 3D view (its population glbs) share one simulation of the run.
+    simulations = RunSimulations(directory, config.threads)
     if render:
         from skelevo.render import FPS, WIDTH, NoOpenGL
 
         try:
-            render_video(directory, width=WIDTH, fps=FPS, threads=config.threads, on_message=say, progress=progress)
+            render_video(
+                directory, width=WIDTH, fps=FPS, threads=config.threads, on_message=say, progress=progress,
+                simulations=simulations,
+            )  # fmt: skip
         except NoOpenGL as exc:
             warning(f"no video or film strip: {exc}")
         except Exception as exc:  # the run is written: a failed video must not cost it
             warning(f"warning: the video failed ({exc}); `skelevo render {directory}` retries")
-    write_report(directory, on_message=say)
+    write_report(directory, on_message=say, simulations=simulations)
     return Run(directory, done, tuple(warnings))
 
 
@@ -479,11 +486,12 @@ class _Discard:
 
 def render_video(
     directory: str | Path, *, width: int | None = None, fps: float | None = None, threads: int | None = None,
-    on_message: Say = _quiet, progress: TextIO | None = None,
+    on_message: Say = _quiet, progress: TextIO | None = None, simulations: RunSimulations | None = None,
 ) -> None:  # fmt: skip
     """Writes run.mp4 and filmstrip.png of a finished run (``skelevo.render``); width px
     (default 960), fps frames per second (default 20); progress: a stream for the progress
-    bar (default: none). Raises NoOpenGL without OpenGL."""
+    bar (default: none); simulations: the run's, to share (``motion.RunSimulations``).
+    Raises NoOpenGL without OpenGL."""
     from skelevo.render import FPS, WIDTH, render_run
 
     directory = Path(directory)
@@ -493,7 +501,9 @@ def render_video(
     if not 64 <= width <= 3840:
         raise ConfigError(f"expected 64..3840 px, found {width}", field="width")
     RunRecord.load(directory)  # a finished run directory, before any work
-    rendered = render_run(directory, width=width, fps=fps, threads=threads, progress=progress or _Discard())
+    rendered = render_run(
+        directory, width=width, fps=fps, threads=threads, progress=progress or _Discard(), simulations=simulations
+    )
     on_message(
         f"wrote {directory / 'run.mp4'} ({sum(rendered.frames_per_iteration)} frames, "
         f"{rendered.width}x{rendered.height}, {rendered.fps:g} fps) and {directory / 'filmstrip.png'} "
@@ -501,14 +511,15 @@ def render_video(
     )
 
 
-def write_report(directory: str | Path, *, on_message: Say = _quiet) -> Path:
-    """Writes fitness.png and report.html of a finished run; returns the report's path."""
+def write_report(directory: str | Path, *, on_message: Say = _quiet, simulations: RunSimulations | None = None) -> Path:
+    """Writes fitness.png and report.html of a finished run; returns the report's path.
+    simulations: the run's, to share with the video (``motion.RunSimulations``)."""
     from skelevo.report import write_fitness_plot
     from skelevo.report import write_report as write
 
     directory = Path(directory)
     write_fitness_plot(directory)
-    page = write(directory)
+    page = write(directory, simulations)
     on_message(f"wrote {directory / 'fitness.png'} and {page}")
     return page
 

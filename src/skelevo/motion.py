@@ -106,35 +106,46 @@ def replay_members(
 
 
 def replay_pairs(
-    run_dir: Path, pairs: Sequence[tuple[int, int | None]], threads: int | None = 1, stage: int | None = None
+    run_dir: Path,
+    pairs: Sequence[tuple[int, int | None]],
+    threads: int | None = 1,
+    stage: int | None = None,
+    simulations: RunSimulations | None = None,
 ) -> Replayed:
     """Returns the motions of (iteration, member) pairs of a finished run (both 1-based;
     member None: that iteration's best; of a staged run: of stage ``stage``, 0-based,
     default the last run), simulated in one batch, each distinct genome once (an elite
     is the same genome at every iteration it survives), on threads native threads (None:
-    the run config's)."""
+    the run config's); or taken from simulations of the whole run, simulating nothing."""
     run_dir = Path(run_dir)
     record = RunRecord.load(run_dir)
     chosen = [record.member(number, iteration, stage) for iteration, number in pairs]  # bad numbers fail first
-    _, evaluator = open_run(run_dir, threads, stage)
-    with evaluator:
-        scene = evaluator.scene
-        forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
-        distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
-        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, distinct, keep_trajectory=True)
-    nq = scene.model.nq
-    motions = [
-        Motion(
-            qpos=_until_finite(np.vstack([scene.script, outcome.trajectory[j][:, 1 : 1 + nq]])),
+    if simulations is not None:
+        run = simulations.of(stage)
+        scene, goal = run.scene, run.goal
+        js = [run.genome(member.forces) for member in chosen]
+        distinct, of_member = run.forces, np.array(js, dtype=int)
+        qpos, psi, standing = run.qpos, run.psi, run.standing
+    else:
+        _, evaluator = open_run(run_dir, threads, stage)
+        with evaluator:
+            scene, goal = evaluator.scene, evaluator.goal
+            forces = np.array([_run_forces(run_dir, member.forces, scene.plan.size) for member in chosen])
+            distinct, of_member = np.unique(forces, axis=0, return_inverse=True)
+            fitness, outcome = evaluate(evaluator.simulator, goal, distinct, keep_trajectory=True)
+        qpos = [t[:, 1 : 1 + scene.model.nq] for t in outcome.trajectory]
+        psi, standing = fitness.psi, fitness.standing
+    motions = {}
+    for j in dict.fromkeys(of_member.ravel().tolist()):
+        motions[j] = Motion(
+            qpos=_until_finite(np.vstack([scene.script, qpos[j]])),
             rise_start=len(scene.script),
             timestep=scene.timestep,
             forces=distinct[j],
-            fitness=float(fitness.psi[j]),
-            standing=bool(fitness.standing[j]),
+            fitness=float(psi[j]),
+            standing=bool(standing[j]),
         )
-        for j in range(len(distinct))
-    ]
-    return Replayed([motions[j] for j in of_member.ravel()], scene, evaluator.goal)
+    return Replayed([motions[j] for j in of_member.ravel()], scene, goal)
 
 
 def _until_finite(qpos: np.ndarray) -> np.ndarray:
@@ -196,12 +207,39 @@ class RunMotions:
     motion_of: np.ndarray
 
 
-def replay_run(
-    run_dir: Path, fps: float, threads: int | None = None, batch: int = 16, stage: int | None = None
-) -> RunMotions:
-    """Returns the motions of a whole run (of a staged run: of one stage, 0-based, default
-    the last run), simulating each distinct genome once (elites repeat across iterations);
-    checks that each replay has the fitness the run recorded."""
+@dataclass(frozen=True)
+class SimulatedRun:
+    """Each distinct genome of a run (of one stage) simulated once, at the physics timestep.
+
+    forces: (genomes x active bones) N·s, in the order the history first has them.
+    qpos: per genome, (steps x nq) the rise after the start state (row i: time (i + 1) * h).
+    settled, psi (m), standing: per genome, as the simulation ended (psi checked against
+    result.json). motion_of: (iterations x population) index into them of each skeleton.
+    """
+
+    history: tuple[IterationRecord, ...]
+    scene: Scene
+    goal: Goal
+    forces: np.ndarray
+    qpos: list[np.ndarray]
+    settled: np.ndarray
+    psi: np.ndarray
+    standing: np.ndarray
+    motion_of: np.ndarray
+
+    def genome(self, forces: np.ndarray) -> int:
+        """Returns the index of a genome of the run (active bones,) N·s."""
+        same = np.flatnonzero((self.forces == forces).all(axis=1))
+        if not len(same):
+            raise ValueError("not a genome of this run")  # a caller's mistake: every member's genome is simulated
+        return int(same[0])
+
+
+def simulate_run(run_dir: Path, threads: int | None = None, batch: int = 16, stage: int | None = None) -> SimulatedRun:
+    """Returns every distinct genome of a whole run (of a staged run: of one stage,
+    0-based, default the last run) simulated once (elites repeat across iterations), on
+    threads native threads (None: the run config's); checks that each has the fitness the
+    run recorded."""
     run_dir = Path(run_dir)
     result, evaluator = open_run(run_dir, threads, stage)
     with evaluator:
@@ -221,22 +259,74 @@ def replay_run(
                     recorded.append(member.fitness)
                 indices.append(distinct[forces.tobytes()])
             motion_of.append(indices)
-        motions = []
+        qpos, settled, psi, standing = [], [], [], []
+        nq = scene.model.nq
         for start in range(0, len(genomes), batch):
             chunk = np.array(genomes[start : start + batch])
             fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, chunk, keep_trajectory=True)
             if not np.array_equal(fitness.psi, recorded[start : start + batch]):
                 raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
-            for trajectory, settled in zip(outcome.trajectory, outcome.settled, strict=True):
-                motions.append(_rise_frames(scene, trajectory, bool(settled), fps))
-    return RunMotions(history, scene, evaluator.goal, fps, motions, np.array(motion_of))
+            qpos += [trajectory[:, 1 : 1 + nq].copy() for trajectory in outcome.trajectory]  # the rest is not needed
+            settled += list(outcome.settled)
+            psi += list(fitness.psi)
+            standing += list(fitness.standing)
+    return SimulatedRun(
+        history,
+        scene,
+        evaluator.goal,
+        np.array(genomes),
+        qpos,
+        np.array(settled, dtype=bool),
+        np.array(psi),
+        np.array(standing, dtype=bool),
+        np.array(motion_of),
+    )
 
 
-def _rise_frames(scene: Scene, trajectory: np.ndarray, settled: bool, fps: float) -> np.ndarray:
+class RunSimulations:
+    """The simulations of a run directory, each stage's done once when first asked for:
+    what the video (``replay_run``) and the 3D view's population glbs (``replay_pairs``)
+    of one ``skelevo run`` share, rather than simulating the run twice."""
+
+    def __init__(self, run_dir: Path, threads: int | None = None):
+        """threads: native threads of the simulations (None: the run config's)."""
+        self.run_dir, self.threads = Path(run_dir), threads
+        self._runs: dict[int | None, SimulatedRun] = {}
+
+    def of(self, stage: int | None = None) -> SimulatedRun:
+        """Returns the simulation of the run (of a staged run: of stage ``stage``, 0-based,
+        default the last run)."""
+        k = RunRecord.load(self.run_dir).stage_index(stage)
+        if k not in self._runs:
+            self._runs[k] = simulate_run(self.run_dir, self.threads, stage=k)
+        return self._runs[k]
+
+
+def replay_run(
+    run_dir: Path,
+    fps: float,
+    threads: int | None = None,
+    batch: int = 16,
+    stage: int | None = None,
+    simulations: RunSimulations | None = None,
+) -> RunMotions:
+    """Returns the motions of a whole run (of a staged run: of one stage, 0-based, default
+    the last run), simulating each distinct genome once (elites repeat across iterations)
+    or taking them from simulations; checks that each replay has the fitness the run recorded."""
+    if simulations is not None:
+        run = simulations.of(stage)
+    else:
+        run = simulate_run(run_dir, threads, batch, stage)
+    motions = [_rise_frames(run.scene, q, bool(s), fps) for q, s in zip(run.qpos, run.settled, strict=True)]
+    return RunMotions(run.history, run.scene, run.goal, fps, motions, run.motion_of)
+
+
+def _rise_frames(scene: Scene, rise: np.ndarray, settled: bool, fps: float) -> np.ndarray:
     """Returns qpos at fps from the seated state until the body came to rest (the start of
-    its last physics.static_time when settled), then the final qpos. (frames x nq)."""
+    its last physics.static_time when settled), then the final qpos. (frames x nq); rise:
+    (steps x nq) the qpos after the seated state."""
     nq, h = scene.model.nq, scene.timestep
-    qpos = np.vstack([scene.seated_state[1 : 1 + nq], trajectory[:, 1 : 1 + nq]])  # row i: time i * h
+    qpos = np.vstack([scene.seated_state[1 : 1 + nq], rise])  # row i: time i * h
     qpos = _until_finite(qpos)
     still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
     rest = max(0, len(qpos) - still)

@@ -39,7 +39,7 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.motion import RunMotions, replay_run, run_config
+from skelevo.motion import RunMotions, RunSimulations, replay_run, run_config
 from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 
@@ -502,6 +502,7 @@ def render_run(
     threads: int | None = None,
     progress: TextIO | None = None,
     workers: int | None = None,
+    simulations: RunSimulations | None = None,
 ) -> Rendered:
     """Writes run.mp4 and filmstrip.png into a finished run directory.
 
@@ -509,9 +510,10 @@ def render_run(
     second of the video, which plays the motion in real time. hold: seconds each
     iteration's final poses stay on screen. threads: for the re-simulation (default: the
     run's config; 0: one per core). workers: processes that render the frames (default:
-    as many as threads); the frames are the same for any number. A staged run plays every
-    stage's iterations in turn. Raises NoOpenGL before any simulation or file when there
-    is no OpenGL.
+    as many as threads); the frames are the same for any number. simulations: the run's,
+    to reuse (``motion.RunSimulations``; default: simulated here on threads). A staged run
+    plays every stage's iterations in turn. Raises NoOpenGL before any simulation or file
+    when there is no OpenGL.
     """
     import imageio_ffmpeg
 
@@ -522,6 +524,7 @@ def render_run(
         threads = run_config(run_dir).threads
     if workers is None:
         workers = threads or os.cpu_count() or 1
+    simulations = simulations or RunSimulations(run_dir, threads)
     stages = RunRecord.load(run_dir).stages
     names = [s.name for s in stages] or [None]
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
@@ -529,7 +532,7 @@ def render_run(
     with FramePool(workers) as pool:
         # A staged run: each stage's iterations in turn, each stage with its own scene and goal.
         stage_indices = range(len(stages)) if stages else [None]
-        runs = [replay_run(run_dir, fps, threads=threads, stage=k) for k in stage_indices]
+        runs = [replay_run(run_dir, fps, stage=k, simulations=simulations) for k in stage_indices]
         held = round(hold * fps)
         plan = [max(len(run.motions[m]) for m in row) + held for run in runs for row in run.motion_of]
         size = frame_size(width, runs[0].motion_of.shape[1])

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skelevo.motion import RunSimulations
 from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 from skelevo.view3d import view_html
@@ -87,10 +88,11 @@ def _psi(value: float) -> str:
     return f"{value:.4f}" if math.isfinite(value) else "∞ (diverged)"
 
 
-def report_html(run_dir: Path) -> str:
+def report_html(run_dir: Path, simulations: RunSimulations | None = None) -> str:
     """Returns the report page of a finished run directory (which holds result.json and
     config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports);
-    writes the population glbs its 3D view shows where they are missing."""
+    writes the population glbs its 3D view shows where they are missing (from the run's
+    simulations where given, ``view3d.view_data``)."""
     run_dir = Path(run_dir)
     result = RunRecord.load(run_dir)
     population = result.population
@@ -138,7 +140,7 @@ def report_html(run_dir: Path) -> str:
             "<p class=missing>The video is missing: run.mp4 was not rendered (no OpenGL, or --no-render). "
             "Render it with <code>skelevo render RUN_DIR</code>.</p>"
         )
-    view = view_html(run_dir)  # before the list of exports: it may write population glbs
+    view = view_html(run_dir, simulations)  # before the list of exports: it may write population glbs
     present = [(name, what) for name, what in EXPORTS.items() if (run_dir / name).is_file()]
     populations = sorted(int(m[1]) for p in run_dir.iterdir() if (m := re.fullmatch(r"population-(\d+)\.glb", p.name)))
     present += [(f"population-{i}.glb", f"glTF (binary) of iteration {i}'s population") for i in populations]
@@ -200,8 +202,8 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 """
 
 
-def write_report(run_dir: Path) -> Path:
+def write_report(run_dir: Path, simulations: RunSimulations | None = None) -> Path:
     """Writes report.html into a finished run directory; returns its path."""
     path = Path(run_dir) / "report.html"
-    write_atomic(path, report_html(run_dir).encode())
+    write_atomic(path, report_html(run_dir, simulations).encode())
     return path

@@ -31,7 +31,7 @@ from skelevo.errors import ConfigError
 from skelevo.exports import export_populations, population_shift
 from skelevo.exports.pose_track import TO_Y_UP
 from skelevo.fitness import Goal, StageGoal
-from skelevo.motion import open_run
+from skelevo.motion import RunSimulations, open_run
 from skelevo.record import RunRecord
 from skelevo.render import RED, colours
 
@@ -56,13 +56,14 @@ def shown_iterations(iterations: int) -> list[int]:
     return sorted({int(round(x)) for x in np.linspace(1, iterations, MAX_ITERATIONS)})
 
 
-def _population_glbs(run_dir: Path, iterations: list[int]) -> Goal | StageGoal:
+def _population_glbs(run_dir: Path, iterations: list[int], simulations: RunSimulations | None) -> Goal | StageGoal:
     """Writes population-<i>.glb of the iterations where it is missing or older than
-    result.json (one batch of simulations); returns the goal the run's boxes come from."""
+    result.json (one batch of simulations, or none given the run's simulations); returns
+    the goal the run's boxes come from."""
     result_time = (run_dir / "result.json").stat().st_mtime
     stale = [i for i in iterations if not _fresh(run_dir / f"population-{i}.glb", result_time)]
     if stale:  # on the run config's threads: the simulation is the same on any number
-        return export_populations(run_dir, stale, FPS, threads=None)[1].goal
+        return export_populations(run_dir, stale, FPS, threads=None, simulations=simulations)[1].goal
     _, evaluator = open_run(run_dir)
     with evaluator:
         return evaluator.goal
@@ -87,15 +88,16 @@ def _packed(path: Path) -> str:
     return base64.b64encode(gzip.compress(path.read_bytes(), 6, mtime=0)).decode("ascii")
 
 
-def view_data(run_dir: Path) -> dict:
+def view_data(run_dir: Path, simulations: RunSimulations | None = None) -> dict:
     """Returns what the page's view plays: its choices (one per shown iteration, then the
     best motion of best.glb, which must exist), each with its glb, the colour (RGB 0-1), x
     position (m) and label of each skeleton and their boxes; writes missing population
-    glbs first."""
+    glbs first (from simulations of the run where given: ``skelevo run`` shares the
+    video's)."""
     run_dir = Path(run_dir)
     history = RunRecord.load(run_dir).history
     iterations = shown_iterations(len(history))
-    goal = _population_glbs(run_dir, iterations)
+    goal = _population_glbs(run_dir, iterations, simulations)
     choices = []
     for i in iterations:
         row = history[i - 1]
@@ -124,10 +126,11 @@ def view_data(run_dir: Path) -> dict:
     return {"fps": FPS, "choices": choices, "initial": len(iterations) - 1}
 
 
-def view_html(run_dir: Path) -> str:
+def view_html(run_dir: Path, simulations: RunSimulations | None = None) -> str:
     """Returns the report's 3D view section: the stage, its controls, the data and the
     script inline; or one line saying what is missing: the exports (best.glb) or three.js
-    (the bundle). Writes the population glbs the view shows where they are missing."""
+    (the bundle). Writes the population glbs the view shows where they are missing
+    (from simulations where given, see view_data)."""
     if not (Path(run_dir) / "best.glb").is_file():  # a run without exports (--no-export) gets no population glbs either
         return f"<p class=missing>{NO_EXPORTS}</p>"
     if not BUNDLE.is_file():
@@ -139,7 +142,7 @@ def view_html(run_dir: Path) -> str:
     # XHTML namespace for createElementNS): JavaScript reads "\/" in a string as "/".
     script = script.replace("://", ":\\/\\/")
     try:
-        data = json.dumps(view_data(run_dir), separators=(",", ":")).replace("</", "<\\/")
+        data = json.dumps(view_data(run_dir, simulations), separators=(",", ":")).replace("</", "<\\/")
     except ConfigError as exc:  # e.g. a run directory without its seated state: the rest of the page stands
         return f"<p class=missing>No 3D view: {html.escape(str(exc))}</p>"
     legend = (

@@ -24,12 +24,15 @@ def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
 
 def execute(args: argparse.Namespace, argv: list[str]) -> int:
     from skelevo import experiment
+    from skelevo.motion import RunSimulations
 
     def say(text: str) -> None:
         print(f"skelevo: {text}", flush=True)
 
+    simulations = RunSimulations(args.run_dir, args.threads)  # one for the video and the 3D view's populations
     experiment.render_video(
-        args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say, progress=sys.stderr
-    )
-    experiment.write_report(args.run_dir, on_message=say)
+        args.run_dir, width=args.width, fps=args.fps, threads=args.threads, on_message=say, progress=sys.stderr,
+        simulations=simulations,
+    )  # fmt: skip
+    experiment.write_report(args.run_dir, on_message=say, simulations=simulations)
     return EXIT_OK

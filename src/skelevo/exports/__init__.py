@@ -18,7 +18,7 @@ from skelevo.errors import ConfigError
 from skelevo.exports.bvh import bvh_text
 from skelevo.exports.gltf import Actor, glb_bytes
 from skelevo.exports.pose_track import PoseTrack, pose_track
-from skelevo.motion import Replayed, frames_at, replay_members, replay_pairs, staged_motion
+from skelevo.motion import Replayed, RunSimulations, frames_at, replay_members, replay_pairs, staged_motion
 from skelevo.record import RunRecord
 from skelevo.results import write_atomic
 
@@ -97,17 +97,25 @@ def population_shift(k: int, population: int, spacing: float = 1.0) -> tuple[flo
 
 
 def export_populations(
-    run_dir: Path, iterations: list[int], fps: int = 30, spacing: float = 1.0, threads: int | None = 1
+    run_dir: Path,
+    iterations: list[int],
+    fps: int = 30,
+    spacing: float = 1.0,
+    threads: int | None = 1,
+    simulations: RunSimulations | None = None,
 ) -> tuple[list[Export], Replayed]:
     """Writes population-<i>.glb of each iteration i (1-based) as ``export_population``
     does, simulating each distinct genome once for all of them on threads native threads
-    (None: the run config's); returns one Export each and the replay (its scene and goal)."""
+    (None: the run config's), or taking the motions from simulations of the run (the same
+    files); returns one Export each and the replay (its scene and goal)."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
     if fps not in FRAME_RATES:
         raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
     n = RunRecord.load(run_dir).population
-    replayed = replay_pairs(run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads)
+    replayed = replay_pairs(
+        run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads, simulations=simulations
+    )
     built = replayed.scene.built
     exports = []
     for j, iteration in enumerate(iterations):
