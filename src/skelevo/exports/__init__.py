@@ -117,10 +117,17 @@ def export_populations(
         run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads, simulations=simulations
     )
     built = replayed.scene.built
+    tracks_by_motion: dict[int, PoseTrack] = {}  # an elite is the same motion (object) at every iteration it survives
+
+    def track_of(motion) -> PoseTrack:
+        if id(motion) not in tracks_by_motion:
+            tracks_by_motion[id(motion)] = pose_track(built, frames_at(motion, fps), fps)
+        return tracks_by_motion[id(motion)]
+
     exports = []
     for j, iteration in enumerate(iterations):
         motions = replayed.motions[j * n : (j + 1) * n]
-        tracks = [pose_track(built, frames_at(m, fps), fps) for m in motions]
+        tracks = [track_of(m) for m in motions]
         actors = [
             Actor(track, built.skeleton, prefix=f"{k + 1}:", shift=population_shift(k, n, spacing))  # left is +X
             for k, track in enumerate(tracks)

@@ -10,6 +10,7 @@ matrix is a translation by minus its rest position.
 
 from __future__ import annotations
 
+import functools
 import json
 import struct
 from dataclasses import dataclass
@@ -72,9 +73,10 @@ def _capsule(radius: float, half_length: float, segments: int = 16, rings: int =
     return vertices, normals, np.array(triangles)
 
 
+@functools.lru_cache(maxsize=256)  # a population glb has the same bones' geoms once per skeleton
 def geom_mesh(geom: Geom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Returns (vertices, normals, triangles) of a geom in its bone's frame (MuJoCo
-    axes, metres), triangles counter-clockwise seen from outside."""
+    axes, metres), triangles counter-clockwise seen from outside; read-only arrays."""
     if geom.type == "box":
         vertices, normals, triangles = _box(np.array(geom.size))
         vertices = vertices + geom.pos
@@ -93,6 +95,8 @@ def geom_mesh(geom: Geom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     facing = np.einsum("ij,ij->i", np.cross(b - a, c - a), normals[triangles].sum(axis=1))
     triangles = np.where((facing < 0)[:, None], triangles[:, ::-1], triangles)
+    for array in (vertices, normals, triangles):
+        array.flags.writeable = False  # shared by every caller (lru_cache)
     return vertices, normals, triangles
 
 
