@@ -540,6 +540,8 @@ def _key_text(loc: tuple) -> str:
     """Returns a location as a person reads it: ``stages[2].tone.ramp_time`` (1-based stage)."""
     out = ""
     for part in loc:
+        if isinstance(part, str) and not part.isprintable():  # a key with a newline or a tab: quoted, on one line
+            part = repr(part)
         out += (
             f"[{part + 1}]" if isinstance(part, int) and out.endswith("stages") else (f".{part}" if out else str(part))
         )
