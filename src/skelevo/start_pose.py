@@ -1,0 +1,605 @@
+"""Start poses found, not hand-set: joint angles that put named body parts on the floor.
+
+A task names its start by a posture (a template of joint angles and root pitch to start
+from: ``POSTURES``) and the parts that must rest on the floor (``PARTS``: feet, heels,
+toes, buttocks, hands, knees, elbows, back/trunk, head). ``find_start_pose`` searches,
+for the body it is given, a few angles of the template (root pitch; hip flexion and
+abduction, knee, spine, shoulder and elbow flexion, the same on both sides) until
+
+- every named part is down: its lowest point within ``KINEMATIC_TOLERANCE`` of the
+  body's lowest point (the pose is then put on the floor, as ``model.pose_qpos`` does);
+- no two bones that are not joined by one joint overlap (bones rigidly attached, such as
+  the hip bones to the pelvis, count as their parent): no such pair penetrates more than
+  ``OVERLAP_TOLERANCE`` deeper than it does in the standing reference pose (the simple
+  shapes of a hand and a thigh touch there; that is the body, not the pose);
+- the centre of mass is over the support polygon of those parts, a margin in;
+
+and then checks it in physics: the pose settles for ``poses.settle_time`` under gravity,
+contacts and the tone holding it (that state is the start), and must then stay at rest
+for ``CHECK_TIME`` more (the root's speeds below ``physics.static_speed``, its drift
+below ``STILL_DRIFT``), with every named part within ``fitness.ground_tolerance`` of the
+floor, no bones overlapping and the trunk not rolled. A pose that fails is searched again
+with a wider balance margin and a clearance between bones (``ATTEMPTS``).
+
+The search is fixed: a compass search from the template (the best of a step up or down
+per angle, the step halved when none helps), then Nelder-Mead from there; deterministic,
+no random numbers. Nothing here names a bone: parts and joints are resolved from the
+skeleton file's roles (feet, hips, head) and its tree (the hands are the leaves that are
+neither feet nor head; the chest is the hands' lowest common ancestor; knees, elbows,
+shoulders from the limb chains).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import mujoco
+import numpy as np
+
+from skelevo.config import Config, PoseConfig, with_overrides
+from skelevo.errors import ConfigError
+from skelevo.initial_pose import make_initial_pose
+from skelevo.model import BuiltModel
+from skelevo.skeleton import Bone, Joint, Skeleton
+
+KINEMATIC_TOLERANCE = 0.005  # m, a part this close to the body's lowest point is down in the searched pose
+OVERLAP_TOLERANCE = 0.005  # m, penetration allowed between two bones beyond the standing pose's
+MAX_ROLL = 15.0  # degrees the trunk may turn while settling and still count as resting where it was put
+CHECK_TIME = 2.0  # s after the settling over which the pose must stay at rest ...
+STILL_DRIFT = 0.01  # m, ... its root moving less than this
+
+PARTS = ("feet", "heels", "toes", "buttocks", "hands", "knees", "elbows", "back", "trunk", "head")
+"""Named parts a start can put down. ``back`` and ``trunk`` are the same bone, the chest
+(the shoulder blades lying supine, the chest lying prone)."""
+
+# Posture templates in joint roles (degrees; one angle per dof of the role's joint, the
+# same on both sides: the skeleton files mirror the axes). ``spine`` is a total flexion
+# shared over the spine's joints in proportion to their flexion range; ``neck`` likewise.
+POSTURES: dict[str, dict] = {
+    # Today's floor-sit start (docs/method.md, "Seat"): a deep crouch on the heels leaning
+    # back on the hands, the buttocks just above the floor.
+    "crouch": {
+        "root_pitch": -10.0,
+        "hip": [120.0, 30.0, 0.0],
+        "knee": [135.0],
+        "ankle": [5.0, 0.0],
+        "spine": 80.0,
+        "shoulder": [30.0, 10.0, 0.0],
+        "elbow": [30.0],
+        "fixed": [("knee", 0)],  # at the end of its range: the heels under the buttocks
+        "lean": True,  # the centre of mass as far forward over the feet as it rests (a rise needs it there)
+    },
+    # Seated on the ground (the paper's start): knees up, the pelvis tilted back, the
+    # hands behind the hips.
+    "floor-sit": {
+        "root_pitch": -25.0,
+        "hip": [95.0, 10.0, 0.0],
+        "knee": [110.0],
+        "ankle": [10.0, 0.0],
+        "spine": 30.0,
+        "shoulder": [-30.0, 10.0, 0.0],
+        "elbow": [10.0],
+    },
+    # Lying on the back, arms at the sides (a little out, clear of the hips).
+    "supine": {"root_pitch": -90.0, "shoulder": [0.0, 10.0, 0.0]},
+    # Lying face down, arms at the sides, the knees a little bent.
+    "prone": {"root_pitch": 90.0, "knee": [20.0], "shoulder": [0.0, 10.0, 0.0]},
+}
+CONTACTS: dict[str, tuple[str, ...]] = {  # what each posture puts down, unless a task says otherwise
+    "crouch": ("heels", "hands"),
+    "floor-sit": ("buttocks", "heels", "hands"),
+    "supine": ("back", "buttocks", "heels"),
+    "prone": ("trunk", "head", "knees"),
+}
+
+# The angles the search moves: (role, dof), or "root" for the root's pitch, or "spine".
+FREE_ANGLES = ("root", ("hip", 0), ("hip", 1), ("knee", 0), ("ankle", 0), "spine", ("shoulder", 0), ("elbow", 0))
+START_STEP = 16.0  # degrees, the compass search's first step
+END_STEP = 0.25  # degrees, its last
+CONTACT_SCALE = 0.002  # m, the scale of a part's height (and of the balance margin) in the search's cost
+OVERLAP_SCALE = 0.001  # m, the scale of an overlap in it
+OVERLAP_SLACK = 0.001  # m, what the search may leave of an overlap beyond the tolerance
+LEAN_WEIGHT = 10.0  # cost per metre the centre of mass is behind the feet, for postures that lean forward
+ATTEMPTS = ((0.03, 0.0), (0.06, 0.01), (0.12, 0.02), (0.18, 0.03))
+# (balance margin, clearance), m, of each search in turn until one rests in physics: a
+# pose whose centre of mass is near the edge of its support can roll, and one whose bones
+# just touch can sink into each other as the tone gives under the body's weight.
+REGULARISATION = 0.002  # cost per degree of departure from the template (breaks ties near it)
+
+
+@dataclass(frozen=True)
+class FoundPose:
+    """A start pose found for one body.
+
+    pose: the joint angles (degrees) and root pitch, for ``poses.seated``.
+    settled_state: (nstate,) mjSTATE_FULLPHYSICS after settling, time 0 (what
+    ``initial_pose.make_initial_pose`` gives for this pose). contacts_reached: per named
+    part, the height of its highest item (e.g. the higher hand) above the floor after
+    settling, m. overlap: the deepest penetration between two bones beyond the standing
+    pose's, placed or settled, m (at most OVERLAP_TOLERANCE + OVERLAP_SLACK).
+    evaluations: poses tried by the search.
+    """
+
+    pose: PoseConfig
+    settled_state: np.ndarray
+    contacts_reached: dict[str, float]
+    overlap: float
+    evaluations: int
+
+
+@dataclass(frozen=True)
+class _Item:
+    """One point set that must touch: a label, the kind of read-out and MuJoCo ids."""
+
+    label: str
+    kind: str  # "sites" (highest of these sites), "geoms" (lowest of these geoms), "end" (capsule's distal end)
+    ids: tuple[int, ...]
+
+
+class BodyParts:
+    """The named parts and joint roles of one built model, from the skeleton's roles and tree."""
+
+    def __init__(self, built: BuiltModel):
+        self.built = built
+        self.skeleton: Skeleton = built.skeleton
+
+    def _parent(self, bone: Bone) -> Bone:
+        return self.skeleton.bone(bone.parent)
+
+    @cached_property
+    def hands(self) -> tuple[Bone, ...]:
+        """Returns the hands: the leaves of the tree that are neither feet nor head."""
+        sk = self.skeleton
+        leaves = [b for b in sk.bones if not sk.children(b.name)]
+        return tuple(b for b in leaves if b.name not in sk.feet and b.name != sk.head)
+
+    @cached_property
+    def chest(self) -> Bone:
+        """Returns the hands' lowest common ancestor (the upper trunk)."""
+        paths = [[h, *self.skeleton.backward_sequence(h.name)] for h in self.hands]
+        if not paths:
+            raise ConfigError(f"skeleton {self.skeleton.name!r}: no hands (leaves other than feet and head)")
+        common = [b for b in paths[0] if all(b in p for p in paths[1:])]
+        return common[0]
+
+    @cached_property
+    def joints(self) -> dict[str, tuple[str, ...]]:
+        """Returns the hinge joint names of each role: hip, knee, ankle, shoulder, elbow,
+        wrist (one per side), spine (the trunk's, root to chest), neck (chest to head)."""
+        sk = self.skeleton
+        roles: dict[str, list[str]] = {r: [] for r in ("hip", "knee", "ankle", "shoulder", "elbow", "wrist")}
+
+        def chain(end: Bone, names: tuple[str, str, str]) -> None:
+            bone = end
+            for role in names:
+                if bone.joint is None or bone.joint.type != "hinge":
+                    raise ConfigError(f"skeleton {sk.name!r}: bone {bone.name!r} has no hinge joint for the {role}")
+                roles[role].append(bone.joint.name)
+                bone = self._parent(bone)
+
+        for foot in sk.feet:
+            chain(sk.bone(foot), ("ankle", "knee", "hip"))
+        for hand in self.hands:
+            chain(hand, ("wrist", "elbow", "shoulder"))
+        trunk = [self.chest, *sk.backward_sequence(self.chest.name)]
+        head_path = [sk.bone(sk.head), *sk.backward_sequence(sk.head)]
+        hinge = lambda b: b.joint is not None and b.joint.type == "hinge"  # noqa: E731
+        spine = [b.joint.name for b in reversed(trunk) if hinge(b)]
+        neck = [b.joint.name for b in reversed(head_path) if hinge(b) and b not in trunk]
+        return {**{k: tuple(v) for k, v in roles.items()}, "spine": tuple(spine), "neck": tuple(neck)}
+
+    def items(self, part: str) -> tuple[_Item, ...]:
+        """Returns what must touch the floor for a named part (one item per side or bone).
+
+        Raises ConfigError naming ``start.contacts`` for an unknown part."""
+        sk, model = self.skeleton, self.built.model
+        geoms_of = lambda bone: tuple(g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(bone).id)  # noqa: E731
+        sites = lambda foot, ks: tuple(model.site(f"{foot}:sole{k}").id for k in ks)  # noqa: E731
+        if part == "feet":
+            return tuple(_Item(f"feet[{f}]", "sites", sites(f, range(4))) for f in sk.feet)
+        if part == "heels":  # the two rear sole corners (model.py numbers front corners 0, 1)
+            return tuple(_Item(f"heels[{f}]", "sites", sites(f, (2, 3))) for f in sk.feet)
+        if part == "toes":
+            return tuple(_Item(f"toes[{f}]", "sites", sites(f, (0, 1))) for f in sk.feet)
+        if part == "buttocks":
+            return tuple(_Item(f"buttocks[{h}]", "geoms", geoms_of(h)) for h in sk.hips)
+        if part == "hands":
+            return tuple(_Item(f"hands[{h.name}]", "geoms", geoms_of(h.name)) for h in self.hands)
+        if part in ("back", "trunk"):
+            return (_Item(f"{part}[{self.chest.name}]", "geoms", geoms_of(self.chest.name)),)
+        if part == "head":
+            return (_Item(f"head[{sk.head}]", "geoms", geoms_of(sk.head)),)
+        if part in ("knees", "elbows"):  # the distal end of the thigh / upper arm
+            ends = (
+                [self._parent(self._parent(sk.bone(f))) for f in sk.feet]
+                if part == "knees"
+                else [self._parent(self._parent(h)) for h in self.hands]
+            )
+            out = []
+            for bone in ends:
+                capsules = [g for g in geoms_of(bone.name) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+                if not capsules:
+                    raise ConfigError(f"start.contacts: {part}: bone {bone.name!r} has no capsule to find its end")
+                out.append(_Item(f"{part}[{bone.name}]", "end", (capsules[0],)))
+            return tuple(out)
+        raise ConfigError(f"start.contacts: unknown part {part!r}; parts are {', '.join(PARTS)}")
+
+    def posture(self, name: str) -> PoseConfig:
+        """Returns a posture template (``POSTURES``) as a pose of this body's joints.
+
+        Raises ConfigError naming ``start.posture`` for an unknown name."""
+        if name not in POSTURES:
+            raise ConfigError(f"start.posture: unknown posture {name!r}; postures are {', '.join(POSTURES)}")
+        template = POSTURES[name]
+        joints: dict[str, list[float]] = {}
+        for role, names in self.joints.items():  # "fixed" and "root_pitch" are not roles
+            if role in ("spine", "neck"):
+                for joint, angle in zip(names, self.share(names, template.get(role, 0.0)), strict=True):
+                    joints[joint] = [angle] + [0.0] * (len(self.joint(joint).dofs) - 1)
+            else:
+                for joint in names:
+                    n = len(self.joint(joint).dofs)
+                    joints[joint] = (list(template.get(role, [])) + [0.0] * n)[:n]
+        return PoseConfig(root_pitch=template.get("root_pitch", 0.0), joints=joints)
+
+    def joint(self, name: str) -> Joint:
+        """Returns the joint of this name."""
+        return next(j for j in self.skeleton.joints if j.name == name)
+
+    def share(self, names: tuple[str, ...], total: float) -> list[float]:
+        """Returns a total flexion shared over joints in proportion to their range that way."""
+        side = 1 if total >= 0 else 0
+        reach = [abs(self.joint(n).dofs[0].range_deg[side]) for n in names]
+        return [total * r / sum(reach) if sum(reach) else 0.0 for r in reach]
+
+
+def _lowest(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> np.ndarray:
+    """Returns the lowest world point (3,) of geom g (box corner, sphere or capsule end), m."""
+    pos, mat, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
+    kind = model.geom_type[g]
+    down = np.array([0.0, 0.0, -1.0])
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return pos + size[0] * down
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        axis = mat[:, 2] * size[1]
+        end = pos - axis if axis[2] >= 0 else pos + axis
+        return end + size[0] * down
+    corners = pos + (np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size) @ mat.T
+    return corners[corners[:, 2].argmin()]
+
+
+def _lowest_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
+    """Returns the lowest world z of the given geoms (boxes, spheres, capsules), m."""
+    pos, mat, size = data.geom_xpos[geoms], data.geom_xmat[geoms].reshape(-1, 3, 3), model.geom_size[geoms]
+    kind = model.geom_type[geoms]
+    # Half-extent of each shape straight down: a box's corners reach |R_z| . size below its
+    # centre, a capsule's end |R_zz| * half-length plus its radius, a sphere its radius.
+    box = (np.abs(mat[:, 2, :]) * size).sum(axis=1)
+    capsule = np.abs(mat[:, 2, 2]) * size[:, 1] + size[:, 0]
+    reach = np.where(kind == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule, size[:, 0])
+    reach = np.where(kind == mujoco.mjtGeom.mjGEOM_BOX, box, reach)
+    return float((pos[:, 2] - reach).min())
+
+
+def _item_point(model: mujoco.MjModel, data: mujoco.MjData, item: _Item) -> np.ndarray:
+    """Returns the point (3,) of an item that decides whether it is down: the highest of
+    its sites (all must be down), the lowest of its geoms, or its capsule's distal end."""
+    if item.kind == "sites":
+        points = data.site_xpos[list(item.ids)]
+        return points[points[:, 2].argmax()]
+    if item.kind == "geoms":
+        points = np.array([_lowest(model, data, g) for g in item.ids])
+        return points[points[:, 2].argmin()]
+    g = item.ids[0]
+    axis = data.geom_xmat[g].reshape(3, 3)[:, 2] * model.geom_size[g, 1]
+    origin = data.xpos[model.geom_bodyid[g]]
+    ends = [data.geom_xpos[g] + axis, data.geom_xpos[g] - axis]
+    end = max(ends, key=lambda p: np.linalg.norm(p - origin))
+    return end - np.array([0.0, 0.0, model.geom_size[g, 0]])
+
+
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _inside(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Returns how far a point (2,) is inside the convex hull of points (k x 2), m
+    (negative outside; for fewer than three points, minus the distance to them)."""
+    pts = sorted({(float(x), float(y)) for x, y in polygon})
+    if len(pts) >= 3:  # Andrew's monotone chain, counter-clockwise
+
+        def half(points):
+            out: list[tuple[float, float]] = []
+            for p in points:
+                while len(out) >= 2 and _cross(out[-2], out[-1], p) <= 0:
+                    out.pop()
+                out.append(p)
+            return out[:-1]
+
+        hull = np.array(half(pts) + half(pts[::-1]))
+        if len(hull) >= 3:
+            edges = np.roll(hull, -1, axis=0) - hull
+            normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1) / np.linalg.norm(edges, axis=1)[:, None]
+            return float(((point - hull) * normals).sum(axis=1).min())
+        pts = [tuple(p) for p in hull]
+    a = np.array(pts[0])
+    b = np.array(pts[-1])
+    t = np.clip(np.dot(point - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
+    return -float(np.linalg.norm(point - (a + t * (b - a))))
+
+
+class _Search:
+    """The kinematic objective of one body, posture and contacts, and the compass search."""
+
+    def __init__(
+        self,
+        parts: BodyParts,
+        template: PoseConfig,
+        contacts: list[str],
+        free: tuple,
+        lean: float,
+        margin: float,
+        clearance: float,
+    ):
+        self.parts = parts
+        self.clearance = clearance
+        self.free = free
+        self.lean = lean
+        self.behind = 0.0  # m, how far the centre of mass is behind the feet's centre in the last pose measured
+        self.built = parts.built
+        self.model = self.built.model
+        self.data = mujoco.MjData(self.model)
+        self.template = template
+        self.items = [item for part in contacts for item in parts.items(part)]
+        self.margin = margin
+        self.evaluations = 0
+        self._ranges = {j.name: [d.range_deg for d in j.dofs] for j in self.built.skeleton.joints if j.type == "hinge"}
+        self._qpos0 = self.model.qpos0.copy()
+        self._qpos0[:3] = 0.0
+        self._soles = [s for s in range(self.model.nsite) if ":sole" in self.model.site(s).name]
+        self._body_geoms = np.array([g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] != 0])
+        self._pairs, self._allowed = self._overlap_pairs()
+        self._g1 = np.array([p[0] for p in self._pairs])
+        self._g2 = np.array([p[1] for p in self._pairs])
+        self._reach = self.model.geom_rbound[self._g1] + self.model.geom_rbound[self._g2]
+
+    def _overlap_pairs(self) -> tuple[list[tuple[int, int]], np.ndarray]:
+        """Returns the geom pairs of bones not joined by one joint, and each pair's allowed
+        penetration (its overlap in the standing reference pose, plus the tolerance), m."""
+        model, skeleton = self.model, self.built.skeleton
+
+        def group(bone: Bone) -> Bone:  # a bone without a joint moves with its parent
+            while bone.joint is None and bone.parent is not None:
+                bone = skeleton.bone(bone.parent)
+            return bone
+
+        group_of = {model.body(b.name).id: group(b) for b in skeleton.bones}
+        pairs = []
+        for g1, g2 in itertools.combinations(range(model.ngeom), 2):
+            b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
+            if b1 == 0 or b2 == 0:
+                continue
+            a, b = group_of[b1], group_of[b2]
+            if a is b or (a.parent is not None and group(skeleton.bone(a.parent)) is b):
+                continue
+            if b.parent is not None and group(skeleton.bone(b.parent)) is a:
+                continue
+            pairs.append((g1, g2))
+        self.data.qpos[:] = model.qpos0
+        mujoco.mj_kinematics(model, self.data)
+        standing = np.array([self._distance(g1, g2) for g1, g2 in pairs])
+        return pairs, np.maximum(-standing, 0.0) + OVERLAP_TOLERANCE
+
+    def _distance(self, g1: int, g2: int, distmax: float = 0.05) -> float:
+        return mujoco.mj_geomDistance(self.model, self.data, g1, g2, distmax, None)
+
+    def overlap(self) -> float:
+        """Returns the deepest penetration between two bones beyond what the pair allows
+        (its standing overlap plus OVERLAP_TOLERANCE) in the current kinematics, m
+        (negative: a gap to spare; -inf when no two bones come near)."""
+        xpos = self.data.geom_xpos
+        near = np.flatnonzero(np.linalg.norm(xpos[self._g1] - xpos[self._g2], axis=1) <= self._reach)
+        worst = [-self._distance(self._g1[k], self._g2[k]) - self._allowed[k] for k in near]  # bounding spheres touch
+        return max(worst, default=-np.inf)
+
+    def pose(self, x: np.ndarray) -> PoseConfig:
+        """Returns the template with the free angles' offsets x (degrees) added, clipped to the joint ranges."""
+        parts, joints = self.parts, {k: list(v) for k, v in self.template.joints.items()}
+        pitch = self.template.root_pitch
+        for offset, free in zip(x, self.free, strict=True):
+            if free == "root":
+                pitch += offset
+            elif free == "spine":
+                for name, share in zip(parts.joints["spine"], parts.share(parts.joints["spine"], offset), strict=True):
+                    joints[name][0] += share
+            else:
+                role, dof = free
+                for name in parts.joints[role]:
+                    joints[name][dof] += offset
+        for name, angles in joints.items():
+            for k, (lo, hi) in enumerate(self._ranges[name]):
+                angles[k] = round(min(max(float(angles[k]), lo), hi), 2)
+        # Built unvalidated: every angle is a float within its joint's range by construction.
+        return PoseConfig.model_construct(root_pitch=round(float(pitch), 2), joints=joints)
+
+    def measure(self, pose: PoseConfig) -> tuple[np.ndarray, float, float]:
+        """Returns for a pose: each item's height above the body's lowest point (m), the
+        overlap (m) and how far the centre of mass is inside the parts' support polygon (m).
+        All three are the same wherever the pose stands, so the root stays at the origin."""
+        model, data = self.model, self.data
+        data.qpos[:] = self._qpos0
+        for name, angles in pose.joints.items():
+            data.qpos[self.built.hinge_qpos[name]] = np.radians(angles)
+        half = math.radians(pose.root_pitch) / 2
+        data.qpos[3:7] = [math.cos(half), 0.0, math.sin(half), 0.0]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        lowest = _lowest_z(model, data, self._body_geoms)
+        points = np.array([_item_point(model, data, item) for item in self.items])
+        com = data.subtree_com[self.built.body_ids[0], :2]
+        self.behind = float(data.site_xpos[self._soles, 0].mean() - com[0])
+        return points[:, 2] - lowest, self.overlap(), _inside(com, points[:, :2])
+
+    def cost(self, x: np.ndarray) -> float:
+        self.evaluations += 1
+        heights, overlap, inside = self.measure(self.pose(x))
+        scale = CONTACT_SCALE
+        return float(
+            ((heights / scale) ** 2).sum()
+            + (max(overlap + self.clearance, 0.0) / OVERLAP_SCALE) ** 2
+            + (max(self.margin - inside, 0.0) / scale) ** 2
+            + REGULARISATION * np.abs(x).sum()
+            + self.lean * max(self.behind, 0.0)
+        )
+
+    def run(self) -> np.ndarray:
+        """Returns the free angles' offsets (degrees) found by a compass search from 0."""
+        x = np.zeros(len(self.free))
+        best = self.cost(x)
+        step = START_STEP
+        while step >= END_STEP:  # take the best of the 2 n moves; halve the step when none helps
+            moves = [x + sign * step * np.eye(len(x))[k] for k, sign in itertools.product(range(len(x)), (1.0, -1.0))]
+            values = [self.cost(m) for m in moves]
+            k = int(np.argmin(values))
+            if values[k] < best - 1e-12:
+                x, best = moves[k], values[k]
+            else:
+                step /= 2
+        return self._nelder_mead(x)
+
+    def _nelder_mead(self, x: np.ndarray, step: float = 4.0, iterations: int = 400) -> np.ndarray:
+        """Returns x polished by Nelder-Mead (the usual coefficients), which moves several
+        angles at once where the compass's one-at-a-time steps stall (a part put down
+        lifts another)."""
+        simplex = [x] + [x + step * e for e in np.eye(len(x))]
+        values = [self.cost(p) for p in simplex]
+        for _ in range(iterations):
+            order = np.argsort(values, kind="stable")
+            simplex, values = [simplex[i] for i in order], [values[i] for i in order]
+            if values[-1] - values[0] < 1e-9:
+                break
+            centre = np.mean(simplex[:-1], axis=0)
+            reflected = centre + (centre - simplex[-1])
+            fr = self.cost(reflected)
+            if fr < values[0]:
+                expanded = centre + 2 * (centre - simplex[-1])
+                fe = self.cost(expanded)
+                simplex[-1], values[-1] = (expanded, fe) if fe < fr else (reflected, fr)
+            elif fr < values[-2]:
+                simplex[-1], values[-1] = reflected, fr
+            else:
+                contracted = centre + 0.5 * (simplex[-1] - centre)
+                fc = self.cost(contracted)
+                if fc < values[-1]:
+                    simplex[-1], values[-1] = contracted, fc
+                else:  # shrink towards the best
+                    simplex = [simplex[0]] + [simplex[0] + 0.5 * (p - simplex[0]) for p in simplex[1:]]
+                    values = [values[0]] + [self.cost(p) for p in simplex[1:]]
+        return simplex[int(np.argmin(values))]
+
+
+def find_start_pose(
+    built: BuiltModel, config: Config, posture: str | PoseConfig, contacts: list[str] | tuple[str, ...] | None = None
+) -> FoundPose:
+    """Returns joint angles of ``posture`` (a ``POSTURES`` name or a pose to start from)
+    that put every part of ``contacts`` (default: the posture's ``CONTACTS``) on the
+    floor, overlap no bones and rest statically after settling; raises ConfigError naming
+    ``start.contacts`` when none is found.
+
+    ``built`` is the body's model (its tone from ``config.tone``); ``config`` gives
+    ``physics.static_speed``, ``poses.settle_time`` and ``fitness.ground_tolerance``.
+    """
+    if contacts is None:
+        if not isinstance(posture, str) or posture not in CONTACTS:
+            raise ConfigError("start.contacts: name the parts that rest on the floor")
+        contacts = CONTACTS[posture]
+    contacts = list(contacts)
+    if not contacts:
+        raise ConfigError("start.contacts: name at least one part that rests on the floor")
+    parts = BodyParts(built)
+    template = parts.posture(posture) if isinstance(posture, str) else posture
+    fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
+    lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
+    free = tuple(f for f in FREE_ANGLES if f not in fixed)
+    for part in contacts:
+        parts.items(part)  # unknown names fail before any search
+    evaluations, failure = 0, ""
+    for margin, clearance in ATTEMPTS:
+        search = _Search(parts, template, contacts, free, lean, margin, clearance)
+        pose = search.pose(search.run())
+        evaluations += search.evaluations
+        heights, overlap, inside = search.measure(pose)
+        if heights.max() > KINEMATIC_TOLERANCE or overlap > OVERLAP_SLACK or inside < 0:
+            worst = search.items[int(heights.argmax())].label
+            failure = failure or (
+                f"the closest pose leaves {worst} {heights.max():.3f} m up, overlaps bones by "
+                f"{max(overlap + OVERLAP_TOLERANCE, 0):.3f} m, "
+                f"centre of mass {-min(inside, 0):.3f} m outside the support"
+            )
+            continue
+        found = _settle(search, pose, config)
+        if isinstance(found, str):
+            failure = found
+            continue
+        settled_state, reached, settled_overlap = found
+        return FoundPose(
+            pose=pose,
+            settled_state=settled_state,
+            contacts_reached=reached,
+            overlap=max(0.0, overlap + OVERLAP_TOLERANCE, settled_overlap + OVERLAP_TOLERANCE),
+            evaluations=evaluations,
+        )
+    name = posture if isinstance(posture, str) else "the given pose"
+    raise ConfigError(
+        f"start.contacts: cannot put {', '.join(contacts)} down from {name} for skeleton "
+        f"{built.skeleton.name!r}: {failure}"
+    )
+
+
+def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarray, dict[str, float], float] | str:
+    """Returns (settled state, height per part after settling, overlap after settling as
+    ``_Search.overlap``) if the pose rests where it was put, or a sentence saying why not."""
+    model = search.model
+    start = make_initial_pose(search.built, with_overrides(config, {"poses": {"seated": pose.model_dump()}}, "start"))
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, start.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_forward(model, data)
+    settled_root = data.qpos[:3].copy()
+    # The settled state must stay at rest: held by the tone for CHECK_TIME more, the root
+    # never moves as fast as physics.static_speed nor drifts (a slow topple starts slowly).
+    data.ctrl[:] = start.seated_ctrl
+    speed = float(np.abs(data.qvel[:6]).max())  # the root's, m/s and rad/s
+    for _ in range(int(round(CHECK_TIME / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+        speed = max(speed, float(np.abs(data.qvel[:6]).max()))
+    drift = float(np.linalg.norm(data.qpos[:3] - settled_root))
+    mujoco.mj_setState(model, data, start.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_forward(model, data)
+    placed = start.settling[0, 3:7]
+    roll = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(placed, data.qpos[3:7]))))))
+    reached: dict[str, float] = {}
+    for item in search.items:
+        part = item.label.split("[")[0]
+        height = max(0.0, float(_item_point(model, data, item)[2]))
+        reached[part] = max(reached.get(part, 0.0), height)
+    search.data.qpos[:] = data.qpos
+    mujoco.mj_kinematics(model, search.data)
+    overlap = search.overlap()
+    tol = config.fitness.ground_tolerance
+    lifted = {p: h for p, h in reached.items() if h > tol}
+    if speed >= config.physics.static_speed or drift > STILL_DRIFT:
+        return (
+            f"the pose does not rest (root speed up to {speed:.3f}, drift {drift:.3f} m "
+            f"in {CHECK_TIME:g} s after settling)"
+        )
+    if overlap > OVERLAP_SLACK:
+        return f"bones overlap by {overlap + OVERLAP_TOLERANCE:.3f} m after settling"
+    if roll > MAX_ROLL:
+        return f"the body rolls {roll:.0f} degrees while settling"
+    if lifted:
+        part, h = max(lifted.items(), key=lambda kv: kv[1])
+        return f"{part} lift {h:.3f} m off the floor while settling"
+    return start.seated_state, reached, overlap

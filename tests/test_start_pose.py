@@ -1,0 +1,152 @@
+"""The start-pose finder: named parts down, no bones through each other, at rest after settling."""
+
+import copy
+import itertools
+
+import mujoco
+import numpy as np
+import pytest
+
+from skelevo.anthropometry import generate, to_toml
+from skelevo.config import load_config
+from skelevo.errors import ConfigError
+from skelevo.model import build_model, pose_qpos
+from skelevo.simulation import _quiet_mujoco_log
+from skelevo.skeleton import load_skeleton
+from skelevo.start_pose import CONTACTS, BodyParts, find_start_pose
+
+GENERATED = {  # name: (stature m, mass kg, sex)
+    "female-1.70m-65kg": (1.70, 65.0, "female"),
+    "male-1.65m-60kg": (1.65, 60.0, "male"),
+    "male-1.90m-95kg": (1.90, 95.0, "male"),
+}
+BODIES = ["adult-male", "adult-female", "adult-male-neck", *GENERATED]
+POSTURES = ["floor-sit", "supine", "prone", "crouch"]
+PENETRATION = 0.006  # m a pair may overlap beyond its overlap standing (the finder's tolerance, and 1 mm)
+
+
+@pytest.fixture(scope="module")
+def bodies(tmp_path_factory):
+    """Returns skeleton name or path per body name."""
+    _quiet_mujoco_log()
+    folder = tmp_path_factory.mktemp("bodies")
+    out = {name: name for name in BODIES if name not in GENERATED}
+    for name, (stature, mass, sex) in GENERATED.items():
+        path = folder / f"{name}.skeleton.toml"
+        path.write_text(to_toml(generate(stature, mass, sex, name=name)))
+        out[name] = str(path)
+    return out
+
+
+@pytest.fixture(scope="module")
+def found(bodies):
+    """Returns (config, built model, found pose) per (body, posture), found once."""
+    cache = {}
+
+    def get(body, posture):
+        if (body, posture) not in cache:
+            config = load_config(skeleton=bodies[body])
+            built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+            cache[body, posture] = (config, built, find_start_pose(built, config, posture))
+        return cache[body, posture]
+
+    return get
+
+
+def _floor_touching_bodies(model, data):
+    """Returns the names of the bodies MuJoCo finds in contact with the floor."""
+    floor = model.geom("floor").id
+    touching = set()
+    for c in data.contact[: data.ncon]:
+        if floor in (c.geom1, c.geom2):
+            other = c.geom2 if c.geom1 == floor else c.geom1
+            touching.add(model.body(model.geom_bodyid[other]).name)
+    return touching
+
+
+def _self_contacts(model, qpos):
+    """Returns {(geom1, geom2): distance} of the body's geoms touching each other at qpos
+    (m, negative = penetration), from MuJoCo's own collision pass on a copy of the model
+    with self-collision on; MuJoCo leaves out pairs of a body and its parent (bodies
+    welded to a parent, like the hip bones to the pelvis, count as that parent)."""
+    model = copy.copy(model)
+    body = model.geom_bodyid != 0
+    model.geom_contype[body] |= 4
+    model.geom_conaffinity[body] |= 4
+    model.body_contype[1:] |= 4  # the broad phase reads the bodies' unions of their geoms' bits
+    model.body_conaffinity[1:] |= 4
+    model.geom_margin[:] = 0.0
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    out = {}
+    for c in data.contact[: data.ncon]:
+        if body[c.geom1] and body[c.geom2]:
+            pair = (min(c.geom1, c.geom2), max(c.geom1, c.geom2))
+            out[pair] = min(out.get(pair, 0.0), c.dist)
+    return out
+
+
+@pytest.mark.parametrize("body, posture", list(itertools.product(BODIES, POSTURES)))
+def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, body, posture):
+    config, built, start = found(body, posture)
+    model = built.model
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, start.settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_forward(model, data)
+
+    # Every named part is within 2 cm of the floor, and MuJoCo finds it touching.
+    assert set(start.contacts_reached) == set(CONTACTS[posture])
+    assert max(start.contacts_reached.values()) <= 0.02
+    parts, touching = BodyParts(built), _floor_touching_bodies(model, data)
+    for part in CONTACTS[posture]:
+        for item in parts.items(part):
+            ids = model.site_bodyid if item.kind == "sites" else model.geom_bodyid
+            assert model.body(ids[item.ids[0]]).name in touching, f"{item.label} does not touch the floor"
+
+    # No two bones pass into each other more than they do standing (the shapes of a hand
+    # and a thigh touch there), in the pose as placed and after settling.
+    standing = _self_contacts(model, model.qpos0)
+    placed = pose_qpos(built, start.pose.joints, start.pose.root_pitch)
+    for qpos in (placed, data.qpos.copy()):
+        for pair, dist in _self_contacts(model, qpos).items():
+            names = [model.body(model.geom_bodyid[g]).name for g in pair]
+            assert dist >= standing.get(pair, 0.0) - PENETRATION, f"{names} overlap by {-dist:.3f} m"
+
+    # At rest: the tone holding the pose, the root stays put for three more seconds.
+    data.ctrl[:] = placed[built.actuator_of_qpos]
+    root, speeds = data.qpos[:3].copy(), []
+    for _ in range(int(3.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        speeds.append(np.abs(data.qvel[:6]).max())
+    assert max(speeds) < config.physics.static_speed
+    assert np.linalg.norm(data.qpos[:3] - root) < 0.02
+
+
+def test_the_search_is_deterministic(found):
+    config, built, first = found("adult-female", "floor-sit")
+    again = find_start_pose(built, config, "floor-sit")
+    assert again.pose == first.pose
+    assert np.array_equal(again.settled_state, first.settled_state)
+
+
+def test_parts_and_joints_come_from_the_roles_and_the_tree_whatever_the_topology(found):
+    for body in ("adult-male", "adult-male-neck"):
+        parts = BodyParts(found(body, "supine")[1])
+        assert [b.name for b in parts.hands] == ["L-Hand", "R-Hand"]
+        assert parts.chest.name == "Spine3"
+        assert parts.joints["knee"] == ("L-Knee", "R-Knee")
+        assert parts.joints["spine"] == ("Spine2", "Spine3")
+    assert BodyParts(found("adult-male-neck", "supine")[1]).joints["neck"] == ("Neck", "Head")
+
+
+def test_contacts_no_body_can_put_down_are_one_clear_error_naming_start_contacts(found):
+    config, built, _ = found("adult-male", "prone")
+    with pytest.raises(ConfigError, match=r"^start\.contacts: cannot put trunk, heels down from prone"):
+        find_start_pose(built, config, "prone", ["trunk", "heels"])  # face down, heels on the floor
+    with pytest.raises(ConfigError, match=r"^start\.contacts: unknown part 'elbow'; parts are feet, heels"):
+        find_start_pose(built, config, "prone", ["trunk", "elbow"])
+    with pytest.raises(ConfigError, match=r"^start\.posture: unknown posture 'kneel'"):
+        find_start_pose(built, config, "kneel", ["knees"])
+    with pytest.raises(ConfigError, match=r"^start\.contacts: name at least one part"):
+        find_start_pose(built, config, "prone", [])
