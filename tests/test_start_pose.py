@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from skelevo.anthropometry import generate, to_toml
-from skelevo.config import load_config
+from skelevo.config import load_config, with_overrides
 from skelevo.errors import ConfigError
+from skelevo.initial_pose import make_initial_pose
 from skelevo.model import build_model, pose_qpos
 from skelevo.simulation import _quiet_mujoco_log
 from skelevo.skeleton import load_skeleton
@@ -128,6 +129,12 @@ def test_the_search_is_deterministic(found):
     again = find_start_pose(built, config, "floor-sit")
     assert again.pose == first.pose
     assert np.array_equal(again.settled_state, first.settled_state)
+
+
+def test_the_found_pose_as_the_seated_pose_starts_every_evaluation_from_the_found_state(found):
+    config, built, start = found("male-1.65m-60kg", "floor-sit")
+    placed = with_overrides(config, {"poses": {"seated": start.pose.model_dump(), "reach": "placed"}}, "test")
+    assert np.array_equal(make_initial_pose(built, placed).seated_state, start.settled_state)
 
 
 def test_parts_and_joints_come_from_the_roles_and_the_tree_whatever_the_topology(found):

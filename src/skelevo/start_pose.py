@@ -39,10 +39,9 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from skelevo.config import Config, PoseConfig, with_overrides
+from skelevo.config import Config, PoseConfig
 from skelevo.errors import ConfigError
-from skelevo.initial_pose import make_initial_pose
-from skelevo.model import BuiltModel
+from skelevo.model import BuiltModel, pose_qpos
 from skelevo.skeleton import Bone, Joint, Skeleton
 
 KINEMATIC_TOLERANCE = 0.005  # m, a part this close to the body's lowest point is down in the searched pose
@@ -502,7 +501,11 @@ class _Search:
 
 
 def find_start_pose(
-    built: BuiltModel, config: Config, posture: str | PoseConfig, contacts: list[str] | tuple[str, ...] | None = None
+    built: BuiltModel,
+    config: Config,
+    posture: str | PoseConfig,
+    contacts: list[str] | tuple[str, ...] | None = None,
+    seat: bool = False,
 ) -> FoundPose:
     """Returns joint angles of ``posture`` (a ``POSTURES`` name or a pose to start from)
     that put every part of ``contacts`` (default: the posture's ``CONTACTS``) on the
@@ -511,7 +514,13 @@ def find_start_pose(
 
     ``built`` is the body's model (its tone from ``config.tone``); ``config`` gives
     ``physics.static_speed``, ``poses.settle_time`` and ``fitness.ground_tolerance``.
+    ``seat``: the buttocks rest on a seat, not the floor (not searched yet: a chair's
+    start is its ``poses.seated``).
     """
+    if seat:
+        raise ConfigError(
+            "start.seat: the start-pose finder does not place a seat yet; give the chair's pose as poses.seated"
+        )
     if contacts is None:
         if not isinstance(posture, str) or posture not in CONTACTS:
             raise ConfigError("start.contacts: name the parts that rest on the floor")
@@ -563,23 +572,33 @@ def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarr
     """Returns (settled state, height per part after settling, overlap after settling as
     ``_Search.overlap``) if the pose rests where it was put, or a sentence saying why not."""
     model = search.model
-    start = make_initial_pose(search.built, with_overrides(config, {"poses": {"seated": pose.model_dump()}}, "start"))
+    placed = pose_qpos(search.built, pose.joints, pose.root_pitch)
+    # As initial_pose.make_initial_pose settles poses.seated (the same steps, so the same
+    # state to the bit): placed at rest, the tone holding it, for poses.settle_time.
     data = mujoco.MjData(model)
-    mujoco.mj_setState(model, data, start.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data.qpos[:] = placed
+    data.ctrl[:] = placed[search.built.actuator_of_qpos]
     mujoco.mj_forward(model, data)
+    for step in range(int(round(config.poses.settle_time / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+        if step == 0:
+            first = data.qpos[3:7].copy()
+    if not np.isfinite(data.qpos).all():
+        return "the pose diverged while settling"
+    data.time = 0.0
+    settled_state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     settled_root = data.qpos[:3].copy()
     # The settled state must stay at rest: held by the tone for CHECK_TIME more, the root
     # never moves as fast as physics.static_speed nor drifts (a slow topple starts slowly).
-    data.ctrl[:] = start.seated_ctrl
     speed = float(np.abs(data.qvel[:6]).max())  # the root's, m/s and rad/s
     for _ in range(int(round(CHECK_TIME / model.opt.timestep))):
         mujoco.mj_step(model, data)
         speed = max(speed, float(np.abs(data.qvel[:6]).max()))
     drift = float(np.linalg.norm(data.qpos[:3] - settled_root))
-    mujoco.mj_setState(model, data, start.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_setState(model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data)
-    placed = start.settling[0, 3:7]
-    roll = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(placed, data.qpos[3:7]))))))
+    roll = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(first, data.qpos[3:7]))))))
     reached: dict[str, float] = {}
     for item in search.items:
         part = item.label.split("[")[0]
@@ -602,4 +621,4 @@ def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarr
     if lifted:
         part, h = max(lifted.items(), key=lambda kv: kv[1])
         return f"{part} lift {h:.3f} m off the floor while settling"
-    return start.seated_state, reached, overlap
+    return settled_state, reached, overlap
