@@ -106,13 +106,17 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
             assert model.body(ids[item.ids[0]]).name in touching, f"{item.label} does not touch the floor"
 
     # No two bones pass into each other more than they do standing (the shapes of a hand
-    # and a thigh touch there), in the pose as placed and after settling.
+    # and a thigh touch there), in the pose as placed and after settling; in the crouch
+    # the trunk may press into the legs by up to 5 cm (a belly on the thighs).
     standing = _self_contacts(model, model.qpos0)
     placed = pose_qpos(built, start.pose.joints, start.pose.root_pitch)
+    trunk = {b.name for b in parts.trunk}
+    legs = {b.name for b in (*parts.bones("hip"), *parts.bones("knee"))}
     for qpos in (placed, data.qpos.copy()):
         for pair, dist in _self_contacts(model, qpos).items():
-            names = [model.body(model.geom_bodyid[g]).name for g in pair]
-            assert dist >= standing.get(pair, 0.0) - PENETRATION, f"{names} overlap by {-dist:.3f} m"
+            names = {model.body(model.geom_bodyid[g]).name for g in pair}
+            soft = 0.05 if posture == "crouch" and names & trunk and names & legs else 0.0
+            assert dist >= standing.get(pair, 0.0) - PENETRATION - soft, f"{names} overlap by {-dist:.3f} m"
 
     # At rest: the tone holding the pose, the root stays put for three more seconds.
     data.ctrl[:] = placed[built.actuator_of_qpos]

@@ -70,6 +70,11 @@ POSTURES: dict[str, dict] = {
         "elbow": [30.0],
         "fixed": [("knee", 0)],  # at the end of its range: the heels under the buttocks
         "lean": True,  # the centre of mass as far forward over the feet as it rests (a rise needs it there)
+        # m: the trunk's boxes may press this far into the legs' capsules (belly and chest on
+        # the thighs and knees; the shipped crouch does 4.8 cm). With 0.5 cm, as elsewhere, the trunk
+        # cannot fold down, the body leans back on its hands and no random vector stands
+        # (adult-male 0 of 100; docs/method.md, "Start poses found").
+        "trunk_on_legs": 0.05,
     },
     # Seated on the ground (the paper's start): knees up, the pelvis tilted back, the
     # hands behind the hips.
@@ -163,6 +168,16 @@ class BodyParts:
             raise ConfigError(f"skeleton {self.skeleton.name!r}: no hands (leaves other than feet and head)")
         common = [b for b in paths[0] if all(b in p for p in paths[1:])]
         return common[0]
+
+    @cached_property
+    def trunk(self) -> tuple[Bone, ...]:
+        """Returns the trunk: the bones from the root up to the chest."""
+        return (self.chest, *self.skeleton.backward_sequence(self.chest.name))[::-1]
+
+    def bones(self, role: str) -> tuple[Bone, ...]:
+        """Returns the bones that carry the joints of a role (e.g. "hip": the thighs)."""
+        names = set(self.joints[role])
+        return tuple(b for b in self.skeleton.bones if b.joint is not None and b.joint.name in names)
 
     @cached_property
     def joints(self) -> dict[str, tuple[str, ...]]:
@@ -342,6 +357,7 @@ class _Search:
         lean: float,
         margin: float,
         clearance: float,
+        soft: float = 0.0,
     ):
         self.parts = parts
         self.clearance = clearance
@@ -360,15 +376,19 @@ class _Search:
         self._qpos0[:3] = 0.0
         self._soles = [s for s in range(self.model.nsite) if ":sole" in self.model.site(s).name]
         self._body_geoms = np.array([g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] != 0])
-        self._pairs, self._allowed = self._overlap_pairs()
+        self._pairs, self._allowed = self._overlap_pairs(soft)
         self._g1 = np.array([p[0] for p in self._pairs])
         self._g2 = np.array([p[1] for p in self._pairs])
         self._reach = self.model.geom_rbound[self._g1] + self.model.geom_rbound[self._g2]
 
-    def _overlap_pairs(self) -> tuple[list[tuple[int, int]], np.ndarray]:
+    def _overlap_pairs(self, soft: float) -> tuple[list[tuple[int, int]], np.ndarray]:
         """Returns the geom pairs of bones not joined by one joint, and each pair's allowed
-        penetration (its overlap in the standing reference pose, plus the tolerance), m."""
+        penetration (its overlap in the standing reference pose, plus the tolerance, plus
+        ``soft`` m between a trunk bone and a thigh or shank: the belly and chest pressed on
+        the legs), m."""
         model, skeleton = self.model, self.built.skeleton
+        trunk = {model.body(b.name).id for b in self.parts.trunk}
+        legs = {model.body(b.name).id for b in (*self.parts.bones("hip"), *self.parts.bones("knee"))}
 
         def group(bone: Bone) -> Bone:  # a bone without a joint moves with its parent
             while bone.joint is None and bone.parent is not None:
@@ -390,7 +410,9 @@ class _Search:
         self.data.qpos[:] = model.qpos0
         mujoco.mj_kinematics(model, self.data)
         standing = np.array([self._distance(g1, g2) for g1, g2 in pairs])
-        return pairs, np.maximum(-standing, 0.0) + OVERLAP_TOLERANCE
+        bodies = [{model.geom_bodyid[g1], model.geom_bodyid[g2]} for g1, g2 in pairs]
+        belly = np.array([bool(b & trunk) and bool(b & legs) for b in bodies])
+        return pairs, np.maximum(-standing, 0.0) + OVERLAP_TOLERANCE + soft * belly
 
     def _distance(self, g1: int, g2: int, distmax: float = 0.05) -> float:
         return mujoco.mj_geomDistance(self.model, self.data, g1, g2, distmax, None)
@@ -532,12 +554,13 @@ def find_start_pose(
     template = parts.posture(posture) if isinstance(posture, str) else posture
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
+    soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
     free = tuple(f for f in FREE_ANGLES if f not in fixed)
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
     evaluations, failure = 0, ""
     for margin, clearance in ATTEMPTS:
-        search = _Search(parts, template, contacts, free, lean, margin, clearance)
+        search = _Search(parts, template, contacts, free, lean, margin, clearance, soft)
         pose = search.pose(search.run())
         evaluations += search.evaluations
         heights, overlap, inside = search.measure(pose)
