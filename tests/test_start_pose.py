@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skelevo.anthropometry import generate, to_toml
-from skelevo.config import load_config, with_overrides
+from skelevo.config import PoseConfig, load_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.initial_pose import make_initial_pose
 from skelevo.model import build_model, pose_qpos
@@ -139,6 +139,16 @@ def test_the_found_pose_as_the_seated_pose_starts_every_evaluation_from_the_foun
     config, built, start = found("male-1.65m-60kg", "floor-sit")
     placed = with_overrides(config, {"poses": {"seated": start.pose.model_dump(), "reach": "placed"}}, "test")
     assert np.array_equal(make_initial_pose(built, placed).seated_state, start.settled_state)
+
+
+def test_a_pose_given_instead_of_a_posture_name_is_completed_and_searched_from(found):
+    config, built, named = found("adult-male", "supine")
+    arms_out = {side: [0.0, 10.0, 0.0] for side in ("L-Shoulder", "R-Shoulder")}  # clear of the hips
+    given = find_start_pose(built, config, PoseConfig(root_pitch=-90.0, joints=arms_out), ["back", "buttocks", "heels"])
+    assert set(given.pose.joints) == set(named.pose.joints)
+    assert max(given.contacts_reached.values()) <= 0.02
+    with pytest.raises(ConfigError, match=r"^start\.pose\.joints: unknown joint 'Tail'"):
+        find_start_pose(built, config, PoseConfig(joints={"Tail": [1.0]}), ["back"])
 
 
 def test_parts_and_joints_come_from_the_roles_and_the_tree_whatever_the_topology(found):

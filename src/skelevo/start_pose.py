@@ -259,6 +259,21 @@ class BodyParts:
                     joints[joint] = (list(template.get(role, [])) + [0.0] * n)[:n]
         return PoseConfig(root_pitch=template.get("root_pitch", 0.0), joints=joints)
 
+    def completed(self, pose: PoseConfig) -> PoseConfig:
+        """Returns a pose with every hinge joint of the body set (those it leaves out at 0),
+        or raises ConfigError naming ``start.pose`` for an unknown joint or a wrong count."""
+        joints = {}
+        for joint in self.skeleton.joints:
+            if joint.type == "hinge":
+                angles = list(pose.joints.get(joint.name, [0.0] * len(joint.dofs)))
+                if len(angles) != len(joint.dofs):
+                    raise ConfigError(f"start.pose.joints.{joint.name}: expected {len(joint.dofs)} angles")
+                joints[joint.name] = angles
+        unknown = sorted(set(pose.joints) - set(joints))
+        if unknown:
+            raise ConfigError(f"start.pose.joints: unknown joint {unknown[0]!r}")
+        return PoseConfig(root_pitch=pose.root_pitch, joints=joints)
+
     def joint(self, name: str) -> Joint:
         """Returns the joint of this name."""
         return next(j for j in self.skeleton.joints if j.name == name)
@@ -529,7 +544,8 @@ def find_start_pose(
     contacts: list[str] | tuple[str, ...] | None = None,
     seat: bool = False,
 ) -> FoundPose:
-    """Returns joint angles of ``posture`` (a ``POSTURES`` name or a pose to start from)
+    """Returns joint angles of ``posture`` (a ``POSTURES`` name, or a pose to start from
+    whose joints left out are 0)
     that put every part of ``contacts`` (default: the posture's ``CONTACTS``) on the
     floor, overlap no bones and rest statically after settling; raises ConfigError naming
     ``start.contacts`` when none is found.
@@ -551,7 +567,7 @@ def find_start_pose(
     if not contacts:
         raise ConfigError("start.contacts: name at least one part that rests on the floor")
     parts = BodyParts(built)
-    template = parts.posture(posture) if isinstance(posture, str) else posture
+    template = parts.posture(posture) if isinstance(posture, str) else parts.completed(posture)
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
     soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
