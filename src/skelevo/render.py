@@ -36,7 +36,8 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.replay import RunMotions, replay_run
+from skelevo.motion import RunMotions, replay_run
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 from skelevo.simulation import Scene
 
@@ -88,12 +89,12 @@ def skeleton_offset(k: int, population: int) -> np.ndarray:
     return np.array([0.0, (k - (population - 1) / 2) * SPACING, 0.0])
 
 
-def colours(row: dict) -> list[tuple[float, float, float, float]]:
-    """Returns the colour of each skeleton of one history row (1-based indices)."""
-    out = [BLUE] * len(row["skeletons"])
-    for i in row["cloned"]:
-        out[i - 1] = GREEN
-    out[row["best"] - 1] = RED
+def colours(row: IterationRecord) -> list[tuple[float, float, float, float]]:
+    """Returns the colour of each skeleton of one iteration."""
+    out = [BLUE] * len(row.members)
+    for i in row.cloned:
+        out[i] = GREEN
+    out[row.best] = RED
     return out
 
 
@@ -139,7 +140,8 @@ class RowRenderer:
         model.vis.map.fogend = (distance + 6.0) / model.stat.extent
         self.model = model
         self.data = mujoco.MjData(model)
-        per_skeleton = model.ngeom + 3  # its geoms and its three boxes
+        self.boxes = goal.boxes
+        per_skeleton = model.ngeom + len(self.boxes)  # its geoms and its boxes
         try:
             self._renderer = mujoco.Renderer(model, self.height, self.width, max_geom=population * per_skeleton + 8)
         except Exception as exc:
@@ -157,7 +159,6 @@ class RowRenderer:
         self.camera.azimuth, self.camera.elevation = 180.0, ELEVATION  # looking along -x, at their fronts
         self.camera.distance = distance
         self.camera.lookat[:] = [goal.origin[0], goal.origin[1], (VIEW_TOP + VIEW_BOTTOM) / 2]
-        self.boxes = [goal.feet, goal.hips, goal.head]
         self.backdrop = goal.origin[0] - 6.0  # m, x of the wall behind the row
 
     def close(self) -> None:
@@ -231,21 +232,25 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def annotate(picture: np.ndarray, row: dict, iterations: int) -> np.ndarray:
-    """Returns the picture with the iteration, how many stand, a legend of the colours and
-    each skeleton's number under it."""
+def annotate(picture: np.ndarray, row: IterationRecord, iterations: int, stage: str | None = None) -> np.ndarray:
+    """Returns the picture with the iteration (and the stage's name, in a staged run), how
+    many stand, a legend of the colours and each skeleton's number under it."""
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(picture)
     draw = ImageDraw.Draw(image)
     height, width = picture.shape[:2]
-    n = len(row["skeletons"])
+    n = len(row.members)
     size = max(9, round(height * 0.065))  # the text fits above the head boxes
     font = _font(size)
     margin = size // 2
-    standing = sum(bool(s) for s in row["standing"])
-    draw.text((margin, margin // 2), f"iteration {row['iteration']} of {iterations}", fill=(20, 20, 20), font=font)
-    draw.text((width // 3, margin // 2), f"standing {standing}/{n}", fill=(20, 20, 20), font=font)
+    standing = int(row.standing.sum())
+    label = (
+        f"iteration {row.iteration} of {iterations}" if stage is None else f"{stage}: {row.iteration} of {iterations}"
+    )
+    draw.text((margin, margin // 2), label, fill=(20, 20, 20), font=font)
+    reached = f"standing {standing}/{n}" if stage is None else f"at goal {standing}/{n}"
+    draw.text((width // 3, margin // 2), reached, fill=(20, 20, 20), font=font)
     x = width - margin
     for text, rgba in reversed([("best", RED), ("cloned + mutated", GREEN), ("elite", BLUE)]):
         x -= draw.textlength(text, font=font)
@@ -279,42 +284,48 @@ def render_run(
     probe_gl()
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    run = replay_run(run_dir, fps, threads=threads)
-    population = run.motion_of.shape[1]
-    plan = [max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of]
+    stages = RunRecord.load(run_dir).stages
+    # A staged run: each stage's iterations in turn, each stage with its own scene and goal.
+    runs = [replay_run(run_dir, fps, threads=threads, stage=k) for k in range(len(stages))] or [
+        replay_run(run_dir, fps, threads=threads)
+    ]
+    names = [s.name for s in stages] or [None]
+    population = runs[0].motion_of.shape[1]
+    plans = [[max(len(run.motions[m]) for m in row) + round(hold * fps) for row in run.motion_of] for run in runs]
     # Named like write_atomic's temporary files, so that a run directory knows it for a leftover.
     out, tmp = run_dir / "run.mp4", run_dir / f".run.mp4.{secrets.token_hex(4)}.tmp"
     rows = []
-    with RowRenderer(run.scene, run.goal, population, width) as renderer:
-        size = (renderer.width, renderer.height)
-        bar = Progress(sum(plan), f"skelevo: rendering {out}", progress)
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp),
-            size,
-            fps=fps,
-            codec="libx264",
-            quality=5,
-            macro_block_size=2,
-            ffmpeg_log_level="error",
-            output_params=["-preset", "faster", "-movflags", "+faststart", "-f", "mp4"],
-        )
-        try:
-            writer.send(None)
-            for i, row in enumerate(run.history):
-                last = None
-                for picture in _iteration_pictures(renderer, run, i, plan[i]):
-                    last = annotate(picture, row, len(run.history)) if picture is not None else last
-                    writer.send(last.tobytes())
-                    bar.advance()
-                rows.append(last)
-            writer.close()
-            os.replace(tmp, out)
-        except BaseException:
-            writer.close()
-            tmp.unlink(missing_ok=True)
-            raise
+    size = frame_size(width, population)
+    bar = Progress(sum(map(sum, plans)), f"skelevo: rendering {out}", progress)
+    writer = imageio_ffmpeg.write_frames(
+        str(tmp),
+        size,
+        fps=fps,
+        codec="libx264",
+        quality=5,
+        macro_block_size=2,
+        ffmpeg_log_level="error",
+        output_params=["-preset", "faster", "-movflags", "+faststart", "-f", "mp4"],
+    )
+    try:
+        writer.send(None)
+        for run, plan, name in zip(runs, plans, names, strict=True):
+            with RowRenderer(run.scene, run.goal, population, width) as renderer:
+                for i, row in enumerate(run.history):
+                    last = None
+                    for picture in _iteration_pictures(renderer, run, i, plan[i]):
+                        last = annotate(picture, row, len(run.history), name) if picture is not None else last
+                        writer.send(last.tobytes())
+                        bar.advance()
+                    rows.append(last)
+        writer.close()
+        os.replace(tmp, out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
     write_atomic(run_dir / "filmstrip.png", _png(np.vstack(rows)))
-    return Rendered(plan, size[0], size[1], fps, time.perf_counter() - started)
+    return Rendered([f for plan in plans for f in plan], size[0], size[1], fps, time.perf_counter() - started)
 
 
 def _iteration_pictures(renderer: RowRenderer, run: RunMotions, i: int, frames: int):

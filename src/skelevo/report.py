@@ -3,8 +3,9 @@
 ``fitness.png``: best and median Psi per iteration, and how many stand (matplotlib, Agg,
 no display needed). ``report.html``: the iteration table (the paper's Table II, with best
 Psi and standing), the plot and the film strip embedded as data URIs, the video as
-``<video src="run.mp4">`` beside it (the page says so when there is none), links to the
-exports that exist, and the config used. It loads nothing from the network, so it works
+``<video src="run.mp4">`` beside it (the page says so when there is none), the
+interactive 3D view of the glb exports (``view3d``, inlined), links to the exports that
+exist, and the config used. It loads nothing from the network, so it works
 offline and from any copy of the run directory.
 """
 
@@ -14,32 +15,29 @@ import base64
 import html
 import io
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
-from skelevo.replay import load_result
+from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
+from skelevo.view3d import view_html
 
 EXPORTS = {"best.bvh": "BVH motion of the best skeleton", "best.glb": "glTF (binary) of the best skeleton"}
 
 
-def _psi_values(values: list) -> np.ndarray:
-    """Returns the values as floats, None (a diverged skeleton in result.json) as inf."""
-    return np.array([math.inf if v is None else v for v in values], dtype=float)
-
-
-def fitness_plot(history: list[dict]) -> bytes:
+def fitness_plot(history: tuple[IterationRecord, ...]) -> bytes:
     """Returns the PNG of best and median Psi (m) per iteration above how many stand."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    iterations = [row["iteration"] for row in history]
-    fitness = [_psi_values(row["fitness"]) for row in history]
+    iterations = list(range(1, len(history) + 1))  # a staged run's rows follow each other, stage by stage
+    fitness = [row.fitness for row in history]
     best = [f.min() for f in fitness]
     median = [float(np.median(f)) for f in fitness]
-    standing = [sum(bool(s) for s in row["standing"]) for row in history]
-    population = len(history[0]["standing"])
+    standing = [int(row.standing.sum()) for row in history]
+    population = len(history[0].members)
 
     figure = Figure(figsize=(7.0, 4.6), dpi=100, layout="constrained")
     FigureCanvasAgg(figure)
@@ -65,54 +63,63 @@ def fitness_plot(history: list[dict]) -> bytes:
 def write_fitness_plot(run_dir: Path) -> Path:
     """Writes fitness.png into a finished run directory; returns its path."""
     path = Path(run_dir) / "fitness.png"
-    write_atomic(path, fitness_plot(load_result(run_dir)["history"]))
+    write_atomic(path, fitness_plot(tuple(row for _, row in _rows(RunRecord.load(run_dir)))))
     return path
+
+
+def _rows(record: RunRecord) -> list[tuple[str, IterationRecord]]:
+    """Returns every iteration of a run with its label: its number, or of a staged run
+    the stage's name and its number in that stage, stage after stage."""
+    if not record.stages:
+        return [(str(row.iteration), row) for row in record.history]
+    return [(f"{stage.name} {row.iteration}", row) for stage in record.stages for row in stage.history]
 
 
 def _data_uri(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def _indices(indices: list[int]) -> str:
-    return ", ".join(str(i) for i in indices) or "–"
+def _numbers(indices: tuple[int, ...]) -> str:
+    return ", ".join(str(i + 1) for i in indices) or "–"  # as the paper numbers skeletons, from 1
 
 
-def _psi(value) -> str:
-    return "∞ (diverged)" if value is None else f"{value:.4f}"
+def _psi(value: float) -> str:
+    return f"{value:.4f}" if math.isfinite(value) else "∞ (diverged)"
 
 
 def report_html(run_dir: Path) -> str:
     """Returns the report page of a finished run directory (which holds result.json and
-    config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports)."""
+    config.toml, and may hold fitness.png, filmstrip.png, run.mp4 and the exports);
+    writes the population glbs its 3D view shows where they are missing."""
     run_dir = Path(run_dir)
-    result = load_result(run_dir)
-    history = result["history"]
-    population = result["population_size"]
+    result = RunRecord.load(run_dir)
+    population = result.population
     e = html.escape
     rows = "\n".join(
-        "<tr><td>{}</td><td class=best>{}</td><td class=cloned>{}</td><td class=elite>{}</td>"
-        "<td>{}</td><td>{}/{}</td></tr>".format(
-            row["iteration"],
-            row["best"],
-            _indices(row["cloned"]),
-            _indices(row["elite"]),
-            _psi(row["fitness"][row["best"] - 1]),
-            sum(bool(s) for s in row["standing"]),
-            population,
-        )
-        for row in history
+        f"<tr><td>{e(label)}</td><td class=best>{row.best + 1}</td><td class=cloned>{_numbers(row.cloned)}</td>"
+        f"<td class=elite>{_numbers(row.elite)}</td><td>{_psi(row.best_member.fitness)}</td>"
+        f"<td>{int(row.standing.sum())}/{population}</td></tr>"
+        for label, row in _rows(result)
     )
     verdict = (
-        f"every skeleton stands after {result['iterations']} iterations"
-        if result["success"]
-        else f"{result.get('standing_at_end', '?')} of {population} stand after {result['iterations']} iterations"
+        f"every skeleton stands after {result.iterations} iterations"
+        if result.success
+        else f"{result.standing_at_end} of {population} stand after {result.iterations} iterations"
     )
-    wall = result.get("timings", {}).get("wall_s")
+    if result.stages:  # a staged run: how each stage went
+        if not result.success:
+            verdict = (
+                f"{result.standing_at_end} of {population} at the goal of stage {result.failed_stage} "
+                f"after {result.iterations} iterations"
+            )
+        went = [f"{st.name} {'reached' if st.success else 'FAILED'} in {st.iterations}" for st in result.stages]
+        verdict += f" (stages: {', '.join(went)})"
+    wall = result.timings.get("wall_s")
     facts = [
-        f"seed {result['seed']}",
+        f"seed {result.seed}",
         f"{population} skeletons",
-        f"active bones {', '.join(str(b) for b in result.get('active_bones', []))}",
-        f"{result['evaluations']} evaluations",
+        f"active bones {', '.join(str(b) for b in result.active_bones)}",
+        f"{result.evaluations} evaluations",
     ] + ([f"{wall:.1f} s"] if wall is not None else [])
 
     def figure(name: str, alt: str, caption: str) -> str:
@@ -131,7 +138,10 @@ def report_html(run_dir: Path) -> str:
             "<p class=missing>The video is missing: run.mp4 was not rendered (no OpenGL, or --no-render). "
             "Render it with <code>skelevo render RUN_DIR</code>.</p>"
         )
+    view = view_html(run_dir)  # before the list of exports: it may write population glbs
     present = [(name, what) for name, what in EXPORTS.items() if (run_dir / name).is_file()]
+    populations = sorted(int(m[1]) for p in run_dir.iterdir() if (m := re.fullmatch(r"population-(\d+)\.glb", p.name)))
+    present += [(f"population-{i}.glb", f"glTF (binary) of iteration {i}'s population") for i in populations]
     exports = "".join(f'<li><a href="{name}">{name}</a>: {e(what)}</li>' for name, what in present)
     exports_html = f"<ul>{exports}</ul>" if exports else "<p class=missing>No exports in this run directory.</p>"
     config_path = run_dir / "config.toml"
@@ -152,6 +162,9 @@ def report_html(run_dir: Path) -> str:
 body {{ font-family: system-ui, sans-serif; max-width: 1000px; margin: 2em auto; padding: 0 1em; color: #222; }}
 table {{ border-collapse: collapse; }}
 th, td {{ border-bottom: 1px solid #ddd; padding: 0.25em 0.8em; text-align: left; }}
+.v3d-stage canvas {{ display: block; width: 100%; }} .v3d-time {{ flex: 1; }}
+.v3d-controls {{ display: flex; gap: 0.8em; align-items: center; margin: 0.4em 0; }}
+.v3d-clock {{ font-variant-numeric: tabular-nums; min-width: 8em; }}
 .best {{ color: #c81510; font-weight: bold; }} .cloned {{ color: #138a24; }} .elite {{ color: #1f4de9; }}
 img, video {{ max-width: 100%; }} figure {{ margin: 1em 0; }} .missing {{ color: #a00; }} .note {{ color: #666; }}
 pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
@@ -171,6 +184,8 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 <p>Skeletons are numbered 1 to {population}, left to right.</p>
 <h2>Fitness</h2>
 {figure("fitness.png", "best and median fitness per iteration, and how many stand", plot_caption)}
+<h2>3D view</h2>
+{view}
 <h2>Video</h2>
 {video}
 <p>{legend}</p>

@@ -12,6 +12,13 @@ A ``[skeleton.NAME]`` table holds what one skeleton needs on top of the task (e.
 body with shorter arms puts its hands down with another shoulder angle); NAME is a
 shipped skeleton name or a skeleton file's name without ``.skeleton.toml``. The task's
 ``description`` says in one line what it is.
+
+A task may also name its ``[start]`` (a posture and the parts that rest on the floor, for
+``skelevo.start_pose``) and an ordered list of ``[[stages]]``, each with a name, hold
+time, key pose, goal and partial sections of its own (``config.StageConfig``), learned
+stage by stage (``skelevo.stages``):
+
+    defaults < task < stage < --config file < command line
 """
 
 from __future__ import annotations
@@ -22,7 +29,9 @@ from pathlib import Path
 
 from skelevo.errors import ConfigError
 
-TASK_KEYS = {"description", "skeleton", "physics", "poses", "tone", "forces", "fitness", "scene", "evolution"}
+TASK_KEYS = {
+    "description", "skeleton", "start", "stages", "physics", "poses", "tone", "forces", "fitness", "scene", "evolution"
+}  # fmt: skip
 
 
 def shipped_tasks() -> list[str]:
@@ -36,8 +45,9 @@ def skeleton_key(skeleton: str) -> str:
     return Path(skeleton).name.removesuffix(".toml").removesuffix(".skeleton")
 
 
-def load_task(name_or_path: str) -> tuple[dict, str]:
-    """Returns (the task document, its source name) of a shipped task name or a .toml path."""
+def load_task(name_or_path: str) -> tuple[dict, str, str]:
+    """Returns (the task document, its source name, its text) of a shipped task name or a
+    .toml path."""
     path = Path(name_or_path)
     if path.suffix == ".toml":
         try:
@@ -57,10 +67,14 @@ def load_task(name_or_path: str) -> tuple[dict, str]:
     unknown = sorted(set(data) - TASK_KEYS)
     if unknown:
         raise ConfigError(f"{source}: unknown key {unknown[0]!r}; a task sets {', '.join(sorted(TASK_KEYS))}")
+    if "stages" in data and (not isinstance(data["stages"], list) or not data["stages"]):
+        line = next((n for n, t in enumerate(text.splitlines(), 1) if t.split("=")[0].strip() == "stages"), None)
+        where = f"stages (line {line})" if line else "stages"
+        raise ConfigError(f"{source}: {where}: a task needs at least one [[stages]] table (or no stages key)")
     sections = data.get("skeleton", {})
     if not isinstance(sections, dict) or not all(isinstance(v, dict) for v in sections.values()):
         raise ConfigError(f"{source}: skeleton must be a table of [skeleton.NAME] sections")
-    return data, source
+    return data, source, text
 
 
 def task_overrides(task: dict, skeleton: str) -> tuple[dict, dict]:

@@ -1,0 +1,326 @@
+"""Staged tasks: a start and an ordered list of stages, learned stage by stage.
+
+Each stage is a whole config (``config.stage_config``): its key pose is the tone's
+target, its burst(s) of impulses have their own genes, its goal is a region per named
+part and floor contacts (or the paper's B1-B3), held static for its ``hold_time``.
+Stage 1 starts from the task's start; stage k+1 from the settled end state of the best
+skeleton of stage k's last iteration, with the tone holding stage k's key pose. Each
+stage runs the configured optimizer until its goal is met (for the paper's: every
+skeleton of the population) or its iteration limit; the run fails at the first stage
+that does not succeed.
+
+Run directory: ``seated_state.npy`` is stage 1's start, ``stage-K-start.npy`` stage K's
+(K >= 2), ``stage-K.checkpoint.json`` the ask/tell history of stage K. A resumed run
+replays every stored stage without simulating (one simulation of each finished stage's
+best genome regenerates the next stage's start, checked against the stored one), so it
+ends with the same result as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skelevo import rundir
+from skelevo.checkpoint import load_checkpoint, save_checkpoint, saved_iteration
+from skelevo.config import Config, line_of, stage_config
+from skelevo.errors import ConfigError
+from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evolution import EvolutionResult, evolve, replay
+from skelevo.initial_pose import checked_pose
+from skelevo.model import build_model
+from skelevo.optimizers import Iteration, make_optimizer
+from skelevo.record import StageRecord
+from skelevo.results import iteration_record, machine_info, write_npy
+from skelevo.simulation import Scene, StageStart
+from skelevo.skeleton import load_skeleton
+from skelevo.tasks import load_task
+
+
+def checkpoint_name(k: int) -> str:
+    """Returns the checkpoint file of stage k (0-based)."""
+    return f"stage-{k + 1}.checkpoint.json"
+
+
+def start_file(k: int) -> str:
+    """Returns the file holding the start state of stage k (0-based)."""
+    return "seated_state.npy" if k == 0 else f"stage-{k + 1}-start.npy"
+
+
+def stage_index(config: Config, key: str) -> int:
+    """Returns the 0-based index of a stage named by its name or 1-based number."""
+    names = [s.name for s in config.stages]
+    if key in names:
+        return names.index(key)
+    if key.isdigit() and 1 <= int(key) <= len(names):
+        return int(key) - 1
+    raise ConfigError(f"the task's stages are 1..{len(names)} or {', '.join(names)}", field="stage", value=key)
+
+
+def check_stages(config: Config) -> list[Config]:
+    """Returns every stage's config, its key pose checked against the skeleton (ConfigError
+    naming stages[k].key_pose), before anything is simulated or written."""
+    configs = [stage_config(config, k) for k in range(len(config.stages))]
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    for k, stage in enumerate(config.stages):
+        try:
+            checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+        except ConfigError as exc:
+            raise ConfigError(_in_task_file(config, k, str(exc))) from None
+        if configs[k].evolution.population != config.evolution.population:
+            raise ConfigError(f"stages[{k + 1}].evolution.population: every stage has the task's population")
+        if configs[k].forces.active_bones == "auto":
+            raise ConfigError(f'stages[{k + 1}].forces.active_bones: "auto" is not available for staged tasks')
+    return configs
+
+
+def _in_task_file(config: Config, k: int, message: str) -> str:
+    """Returns a message about stage k's key pose naming the task file and its line, when
+    the stages are the task file's (not set by a config file)."""
+    document, source, text = load_task(config.task)
+    if [s.get("name") for s in document.get("stages", [])] != [s.name for s in config.stages]:
+        return message
+    key, rest = message.split(": ", 1)
+    return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
+
+
+def next_start(evaluator: Evaluator, result: EvolutionResult, key_pose) -> StageStart:
+    """Returns where the next stage starts: the settled end of the best skeleton of this
+    stage's last iteration (simulated once more: the simulation is deterministic)."""
+    last = result.history[-1]
+    _, outcome = evaluate(evaluator.simulator, evaluator.goal, last.forces[last.best][None])
+    return StageStart(outcome.final_state[0].copy(), key_pose)
+
+
+def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
+    path = out / start_file(k)
+    if resuming and path.is_file():
+        try:
+            previous = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read ({exc}); cannot resume") from None
+        if previous.shape != state.shape or not np.array_equal(previous, state):
+            raise ConfigError(f"{path}: differs from the start this MuJoCo computes for stage {k + 1}; cannot resume")
+    write_npy(path, state)
+
+
+@dataclass
+class StageRun:
+    """One stage as run: its config, evolution result and time spent, s."""
+
+    name: str
+    config: Config
+    result: EvolutionResult
+    active_bones: list[int]
+    wall_s: float
+    simulated_steps: int
+    scene: Scene  # where it ran: its start, key pose and goal
+
+
+def stage_header(k: int, n: int, name: str) -> str:
+    """Returns the line that opens a stage in the iteration table."""
+    return f"--- stage {k + 1} of {n}: {name} ---"
+
+
+def _quiet(_) -> None:
+    """Drops a message or row: a library says nothing unless asked."""
+
+
+def run_stages(
+    config: Config,
+    out: Path | None,
+    resuming: bool = False,
+    threads: int | None = None,
+    on_row: Callable[[Iteration], None] = _quiet,
+    on_message: Callable[[str], None] = _quiet,
+) -> list[StageRun]:
+    """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
+    up to the first that did not succeed. on_message gets the line opening each stage
+    (``stage_header``), on_row each row of its iteration table (those replayed from its
+    checkpoint included, so each stage's table starts at iteration 1). KeyboardInterrupt
+    passes through after the last checkpoint is written. out None: nothing is written
+    (a benchmark's run)."""
+    configs = check_stages(config)
+    runs: list[StageRun] = []
+    start: StageStart | None = None
+    for k, stage_cfg in enumerate(configs):
+        on_message(stage_header(k, len(configs), config.stages[k].name))
+        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, threads, on_row)
+        runs.append(run)
+        if not run.result.success:
+            break
+    return runs
+
+
+def _run_stage(
+    config: Config,
+    k: int,
+    stage_cfg: Config,
+    start: StageStart | None,
+    out: Path | None,
+    resuming: bool,
+    threads: int | None,
+    on_row: Callable[[Iteration], None],
+) -> tuple[StageRun, StageStart | None]:
+    """Runs stage k (0-based) from ``start``; returns it and the next stage's start (None
+    when it failed or is the last)."""
+    started = time.perf_counter()
+    with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
+        scene = evaluator.scene
+        if out is not None and k == 0:
+            rundir.start(out, config, scene.seated_state, resuming)
+        elif out is not None:
+            _check_or_store(out, k, scene.seated_state, resuming)
+        optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
+        name = checkpoint_name(k)
+        checkpoint = load_checkpoint(out, stage_cfg, optimizer.name, scene.plan.size, name) if resuming else None
+        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+
+        def timings() -> dict:
+            return {
+                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+                "resumes": earlier["resumes"] + 1,
+            }
+
+        def on_iteration(row, so_far) -> None:
+            if out is not None:
+                save_checkpoint(out, stage_cfg, optimizer, so_far, timings(), name)
+            on_row(row)
+
+        so_far = replay(optimizer, checkpoint.steps if checkpoint else ())
+        if checkpoint:
+            checkpoint.check_replay(optimizer, so_far)
+        for row in so_far.history:
+            on_row(row)
+        result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
+        last = k + 1 == len(config.stages)
+        following = next_start(evaluator, result, config.stages[k].key_pose) if result.success and not last else None
+        spent = timings()
+    run = StageRun(
+        config.stages[k].name,
+        stage_cfg,
+        result,
+        list(scene.plan.bones),
+        spent["wall_s"],
+        spent["simulated_steps"],
+        scene,
+    )
+    return run, following
+
+
+def saved_stage(out: Path) -> tuple[int, int]:
+    """Returns (stage, iteration) of the last checkpoint in a staged run's directory
+    (1-based; (0, 0): none yet)."""
+    k = 0
+    while (Path(out) / checkpoint_name(k)).is_file():
+        k += 1
+    return (k, saved_iteration(out, checkpoint_name(k - 1))) if k else (0, 0)
+
+
+def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
+    """Returns result.json of a staged run: totals, the last stage run's best and history
+    (each row naming its stage) for the tools that read one history, and per stage its
+    name, success, iterations, evaluations, best genome, start state file and history."""
+    stages = []
+    for k, run in enumerate(runs):
+        result, last = run.result, run.result.history[-1]
+        stages.append(
+            {
+                "name": run.name,
+                "success": result.success,
+                "iterations": result.iterations,
+                "evaluations": result.evaluations,
+                "diverged_evaluations": result.diverged,
+                "active_bones": run.active_bones,
+                "start_state": start_file(k),
+                "best": {
+                    "index": last.best + 1,
+                    "forces_Ns": last.forces[last.best],
+                    "fitness": last.fitness[last.best],
+                    "standing": last.standing[last.best],
+                },
+                "standing_at_end": int(last.standing.sum()),
+                "history": [iteration_record(row) for row in result.history],
+            }
+        )
+    success = len(runs) == len(config.stages) and runs[-1].result.success
+    return {
+        "success": success,
+        "failed_stage": None if success else runs[-1].name,
+        "iterations": sum(s["iterations"] for s in stages),
+        "evaluations": sum(s["evaluations"] for s in stages),
+        "diverged_evaluations": sum(s["diverged_evaluations"] for s in stages),
+        "seed": config.seed,
+        "population_size": config.evolution.population,
+        "active_bones": stages[-1]["active_bones"],
+        "best": stages[-1]["best"],
+        "standing_at_end": stages[-1]["standing_at_end"],
+        "history": [{"stage": s["name"], **row} for s in stages for row in s["history"]],
+        "stages": stages,
+        "timings": {  # what may differ between an uninterrupted and a resumed run
+            "wall_s": sum(run.wall_s for run in runs),
+            "simulated_steps": sum(run.simulated_steps for run in runs),
+            "stages": [{"name": r.name, "wall_s": r.wall_s, "simulated_steps": r.simulated_steps} for r in runs],
+        },
+        "machine": machine_info(),
+        **extra,
+        "config": config.model_dump(),
+    }
+
+
+def chained_starts(
+    config: Config, stages: Sequence[StageRecord], run_dir: Path | None, threads: int | None = 1
+) -> list[StageStart | None]:
+    """Returns the start of each of a finished run's stages (None: stage 1, the task's
+    start), regenerated by simulating each stage's best genome from its own start, and
+    checked against the run directory's stored start files (ConfigError if one differs)."""
+    starts: list[StageStart | None] = [None]
+    for k, stage in enumerate(stages[:-1]):
+        if not stage.success:
+            break
+        with Evaluator(stage_config(config, k), threads=threads, start=starts[-1]) as evaluator:
+            forces = stage.best.forces
+            if forces.shape != (evaluator.scene.plan.size,):
+                raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
+            _, outcome = evaluate(evaluator.simulator, evaluator.goal, forces[None])
+        start = StageStart(outcome.final_state[0].copy(), config.stages[k].key_pose)
+        start.state[0] = 0.0
+        if run_dir is not None:
+            path = Path(run_dir) / start_file(k + 1)
+            try:
+                stored = np.load(path, allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{run_dir}: cannot read {start_file(k + 1)} ({exc})") from None
+            if stored.shape != start.state.shape or not np.array_equal(stored, start.state):
+                raise ConfigError(f"{path}: differs from the start this MuJoCo regenerates for stage {k + 2}")
+        starts.append(start)
+    return starts
+
+
+def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, threads: int | None = None) -> Evaluator:
+    """Returns the evaluator of stage k (0-based) of a staged config, to measure its
+    difficulty. Stage 1 starts from the task's start; a later stage from the start stored
+    in a run directory of this task (``from_dir``: its ``stage-K-start.npy``) or, without
+    one, from chaining the zero vector through the stages before it (each stage's zero
+    vector's end is the next one's start)."""
+    check_stages(config)
+    start: StageStart | None = None
+    if k > 0 and from_dir is not None:
+        path = Path(from_dir) / start_file(k)
+        try:
+            state = np.load(path, allow_pickle=False)
+        except (OSError, ValueError):
+            reached = f"did the run reach stage {k + 1}?"
+            raise ConfigError(f"cannot read {start_file(k)} ({reached})", field="from_dir", value=from_dir) from None
+        start = StageStart(state, config.stages[k - 1].key_pose)
+    else:
+        for j in range(k):
+            with Evaluator(stage_config(config, j), threads=threads, start=start) as evaluator:
+                _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.zeros((1, evaluator.scene.plan.size)))
+            start = StageStart(outcome.final_state[0].copy(), config.stages[j].key_pose)
+    return Evaluator(stage_config(config, k), threads=threads, start=start)
