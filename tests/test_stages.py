@@ -79,9 +79,9 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
     skeleton = load_skeleton("adult-male-neck")
     parts = resolve_parts(skeleton)
     assert set(parts) == set(PARTS)
-    assert parts["knees"].bones == ("L-LowerLeg", "R-LowerLeg")  # the knee ends of the thighs
-    assert parts["elbows"].bones == ("L-LowerArm", "R-LowerArm")
-    assert parts["trunk"].bones == ("Spine1", "Spine2", "Spine3")  # not the Neck
+    assert parts["knees"].bones == ("L-UpperLeg", "R-UpperLeg")  # the knee ends of the thighs (the kneecaps)
+    assert parts["elbows"].bones == ("L-UpperArm", "R-UpperArm")
+    assert parts["trunk"].bones == parts["back"].bones == ("Spine3",)  # the chest, not the Neck
     text = tmp_path / "old.skeleton.toml"
     text.write_text(skeleton_text("adult-male").replace('hands = ["L-Hand", "R-Hand"]\n', ""))
     assert load_skeleton(str(text)).hands == ("L-Hand", "R-Hand")

@@ -2,10 +2,17 @@
 
 A stage goal (``[stages.goal]`` of a task) names parts: a region for some, floor contact
 for others. The skeleton file names the feet, hips, head and hands; the rest follows from
-the tree: the knees are the joints of the feet's parents (the shanks), the elbows those of
-the hands' parents (the forearms), the trunk (synonym ``back``) the path from the root up
-to the lowest common ancestor of the head and the hands (Spine1-3 in Table I), the
-buttocks the hip bones.
+the tree: the knees are the distal ends of the thighs (the kneecaps: the bones two up from
+the feet), the elbows those of the upper arms (two up from the hands), the trunk (synonym
+``back``) the chest: the lowest common ancestor of the head and the hands (Spine3 in
+Table I: the shoulder blades lying on the back, the chest lying face down), the buttocks
+the hip bones. A start (``skelevo.start_pose``) and a stage goal read these same parts.
+
+Why these and not every spine bone or the shank's lowest point: with every Spine bone
+required down no body lies supine (the pelvis is rigid and the buttocks' spheres stick
+out 2.5 cm behind its box, as a lying person's lumbar curve is off the floor), and lying
+prone the shank stays 2.2-2.5 cm up, the thigh being thicker (docs/method.md, "Start
+poses found").
 
 Each part gives, for a pose, (1) its points, which must all lie in the part's region,
 and (2) the floor gap of each of its bones (the lowest point of the bone's geometry, m),
@@ -20,6 +27,7 @@ import mujoco
 import numpy as np
 
 from skelevo.config import PARTS
+from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, lowest_point
 from skelevo.skeleton import Skeleton
 
@@ -34,8 +42,9 @@ class Part:
 
     bones: bone names. points: "soles" (sole corners of the feet; ``corners`` selects
     which of each foot's four), "hips" (centroid of the hip joint centres, one point),
-    "head" (the head centroid), "joints" (each bone's frame origin, its proximal joint),
-    "com" (each bone's centre of mass).
+    "head" (the head centroid), "ends" (the centre of the distal end of each bone's
+    capsule: the kneecap of a thigh, the point of the elbow of an upper arm), "com" (each
+    bone's centre of mass).
     """
 
     name: str
@@ -59,7 +68,7 @@ def trunk_bones(skeleton: Skeleton) -> tuple[str, ...]:
 def resolve_parts(skeleton: Skeleton) -> dict[str, Part]:
     """Returns every part of PARTS for this skeleton."""
     parents = {b.name: b.parent for b in skeleton.bones}
-    trunk = trunk_bones(skeleton)
+    chest = trunk_bones(skeleton)[-1]
     parts = {
         "feet": Part("feet", skeleton.feet, "soles"),
         "heels": Part("heels", skeleton.feet, "soles", _HEEL_CORNERS),
@@ -68,12 +77,36 @@ def resolve_parts(skeleton: Skeleton) -> dict[str, Part]:
         "buttocks": Part("buttocks", skeleton.hips, "com"),
         "head": Part("head", (skeleton.head,), "head"),
         "hands": Part("hands", skeleton.hands, "com"),
-        "knees": Part("knees", tuple(parents[f] for f in skeleton.feet), "joints"),
-        "elbows": Part("elbows", tuple(parents[h] for h in skeleton.hands), "joints"),
-        "trunk": Part("trunk", trunk, "com"),
-        "back": Part("back", trunk, "com"),
+        "knees": Part("knees", tuple(parents[parents[f]] for f in skeleton.feet), "ends"),
+        "elbows": Part("elbows", tuple(parents[parents[h]] for h in skeleton.hands), "ends"),
+        "trunk": Part("trunk", (chest,), "com"),
+        "back": Part("back", (chest,), "com"),
     }
     return {name: parts[name] for name in PARTS}  # every name a task may use, no other
+
+
+def end_capsule(model: mujoco.MjModel, part: str, bone: str) -> int:
+    """Returns the geom id of a bone's capsule (the first), whose distal end is the point
+    of a part read as "ends", or raises ConfigError naming the part."""
+    body = model.body(bone).id
+    capsules = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == body and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+    ]
+    if not capsules:
+        raise ConfigError(f"{part}: bone {bone!r} has no capsule to find its distal end")
+    return capsules[0]
+
+
+def capsule_end(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> np.ndarray:
+    """Returns the centre (3,) m of the end of capsule g farther from its bone's origin
+    (the joint it hangs from): the bone's distal end. Its radius below it is the lowest
+    point there."""
+    axis = data.geom_xmat[g].reshape(3, 3)[:, 2] * model.geom_size[g, 1]
+    origin = data.xpos[model.geom_bodyid[g]]
+    ends = (data.geom_xpos[g] + axis, data.geom_xpos[g] - axis)
+    return max(ends, key=lambda p: float(np.linalg.norm(p - origin))).copy()
 
 
 class PartReader:
@@ -103,16 +136,21 @@ class PartReader:
             return np.mean([data.site(f"{hip}:centre").xpos for hip in part.bones], axis=0, keepdims=True)
         if part.points == "head":
             return data.site(f"{part.bones[0]}:centroid").xpos[None].copy()
-        ids = [model.body(b).id for b in part.bones]
-        return (data.xpos if part.points == "joints" else data.xipos)[ids].copy()
+        if part.points == "ends":
+            return np.array([capsule_end(model, data, end_capsule(model, name, b)) for b in part.bones])
+        return data.xipos[[model.body(b).id for b in part.bones]].copy()
 
     def floor_gaps(self, name: str) -> np.ndarray:
         """Returns how high each bone of a part is above the floor, (bones,) m (negative:
         pressed into it). A foot part's bone: its highest sole corner of the part (a foot
-        is down when flat); any other bone: the lowest point of its geometry."""
+        is down when flat); a knee or elbow: the bottom of its capsule's distal end; any
+        other bone: the lowest point of its geometry."""
         model, data = self.built.model, self._data
         if self.parts[name].points == "soles":
             return self.points(name)[:, 2].reshape(len(self.parts[name].bones), -1).max(axis=1)
+        if self.parts[name].points == "ends":
+            radii = [model.geom_size[end_capsule(model, name, b), 0] for b in self.parts[name].bones]
+            return self.points(name)[:, 2] - np.array(radii)
         return np.array(
             [min(lowest_point(model, data, g) for g in self._geoms[bone]) for bone in self.parts[name].bones]
         )

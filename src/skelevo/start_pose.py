@@ -1,8 +1,8 @@
 """Start poses found, not hand-set: joint angles that put named body parts on the floor.
 
 A task names its start by a posture (a template of joint angles and root pitch to start
-from: ``POSTURES``) and the parts that must rest on the floor (``PARTS``: feet, heels,
-toes, buttocks, hands, knees, elbows, back/trunk, head). ``find_start_pose`` searches,
+from: ``POSTURES``) and the parts that must rest on the floor (``config.PARTS``, resolved
+by ``skelevo.parts``, the same parts a stage goal names). ``find_start_pose`` searches,
 for the body it is given, a few angles of the template (root pitch; hip flexion and
 abduction, knee, spine, shoulder and elbow flexion, the same on both sides) until
 
@@ -23,10 +23,9 @@ with a wider balance margin and a clearance between bones (``ATTEMPTS``).
 
 The search is fixed: a compass search from the template (the best of a step up or down
 per angle, the step halved when none helps), then Nelder-Mead from there; deterministic,
-no random numbers. Nothing here names a bone: parts and joints are resolved from the
-skeleton file's roles (feet, hips, head) and its tree (the hands are the leaves that are
-neither feet nor head; the chest is the hands' lowest common ancestor; knees, elbows,
-shoulders from the limb chains).
+no random numbers. Nothing here names a bone: parts come from ``skelevo.parts`` (the
+skeleton file's roles and tree), joint roles from the limb chains (knee, hip above a foot;
+elbow, shoulder above a hand; the spine from the root to the chest).
 """
 
 from __future__ import annotations
@@ -39,9 +38,10 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from skelevo.config import Config, PoseConfig
+from skelevo.config import PARTS, Config, PoseConfig
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, pose_qpos
+from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts, trunk_bones
 from skelevo.skeleton import Bone, Joint, Skeleton
 
 KINEMATIC_TOLERANCE = 0.005  # m, a part this close to the body's lowest point is down in the searched pose
@@ -50,9 +50,6 @@ MAX_ROLL = 15.0  # degrees the trunk may turn while settling and still count as 
 CHECK_TIME = 2.0  # s after the settling over which the pose must stay at rest ...
 STILL_DRIFT = 0.01  # m, ... its root moving less than this
 
-PARTS = ("feet", "heels", "toes", "buttocks", "hands", "knees", "elbows", "back", "trunk", "head")
-"""Named parts a start can put down. ``back`` and ``trunk`` are the same bone, the chest
-(the shoulder blades lying supine, the chest lying prone)."""
 
 # Posture templates in joint roles (degrees; one angle per dof of the role's joint, the
 # same on both sides: the skeleton files mirror the axes). ``spine`` is a total flexion
@@ -133,6 +130,18 @@ class FoundPose:
     overlap: float
     evaluations: int
 
+    def record(self) -> dict:
+        """Returns what the run directory keeps of it (``start_pose.json``): root pitch and
+        joint angles (degrees), each part's height after settling and the overlap (m, to
+        0.1 mm), and the poses tried. Deterministic, so a replay can compare it."""
+        return {
+            "root_pitch_deg": self.pose.root_pitch,
+            "joints_deg": {name: list(angles) for name, angles in self.pose.joints.items()},
+            "contacts_m": {part: round(h, 4) for part, h in self.contacts_reached.items()},
+            "overlap_m": round(self.overlap, 4),
+            "tries": self.evaluations,
+        }
+
 
 @dataclass(frozen=True)
 class _Item:
@@ -154,25 +163,27 @@ class BodyParts:
         return self.skeleton.bone(bone.parent)
 
     @cached_property
+    def named(self) -> dict[str, Part]:
+        """Returns the named parts (``skelevo.parts``: the same meaning as in a stage goal)."""
+        return resolve_parts(self.skeleton)
+
+    @cached_property
     def hands(self) -> tuple[Bone, ...]:
-        """Returns the hands: the leaves of the tree that are neither feet nor head."""
-        sk = self.skeleton
-        leaves = [b for b in sk.bones if not sk.children(b.name)]
-        return tuple(b for b in leaves if b.name not in sk.feet and b.name != sk.head)
+        """Returns the hands (the skeleton's role; a file without it: the leaves that are
+        neither feet nor head)."""
+        if not self.skeleton.hands:
+            raise ConfigError(f"skeleton {self.skeleton.name!r}: no hands (leaves other than feet and head)")
+        return tuple(self.skeleton.bone(h) for h in self.skeleton.hands)
 
     @cached_property
     def chest(self) -> Bone:
-        """Returns the hands' lowest common ancestor (the upper trunk)."""
-        paths = [[h, *self.skeleton.backward_sequence(h.name)] for h in self.hands]
-        if not paths:
-            raise ConfigError(f"skeleton {self.skeleton.name!r}: no hands (leaves other than feet and head)")
-        common = [b for b in paths[0] if all(b in p for p in paths[1:])]
-        return common[0]
+        """Returns the chest (``back``/``trunk``): the lowest common ancestor of the head and the hands."""
+        return self.skeleton.bone(trunk_bones(self.skeleton)[-1])
 
     @cached_property
     def trunk(self) -> tuple[Bone, ...]:
         """Returns the trunk: the bones from the root up to the chest."""
-        return (self.chest, *self.skeleton.backward_sequence(self.chest.name))[::-1]
+        return tuple(self.skeleton.bone(b) for b in trunk_bones(self.skeleton))
 
     def bones(self, role: str) -> tuple[Bone, ...]:
         """Returns the bones that carry the joints of a role (e.g. "hip": the thighs)."""
@@ -206,40 +217,30 @@ class BodyParts:
         return {**{k: tuple(v) for k, v in roles.items()}, "spine": tuple(spine), "neck": tuple(neck)}
 
     def items(self, part: str) -> tuple[_Item, ...]:
-        """Returns what must touch the floor for a named part (one item per side or bone).
+        """Returns what must touch the floor for a named part (one item per bone): as
+        ``parts.PartReader.floor_gaps`` reads it, the highest of a foot's sole corners of
+        the part, the bottom of a knee's or elbow's capsule end, or the lowest point of any
+        other bone's geometry.
 
         Raises ConfigError naming ``start.contacts`` for an unknown part."""
-        sk, model = self.skeleton, self.built.model
-        geoms_of = lambda bone: tuple(g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(bone).id)  # noqa: E731
-        sites = lambda foot, ks: tuple(model.site(f"{foot}:sole{k}").id for k in ks)  # noqa: E731
-        if part == "feet":
-            return tuple(_Item(f"feet[{f}]", "sites", sites(f, range(4))) for f in sk.feet)
-        if part == "heels":  # the two rear sole corners (model.py numbers front corners 0, 1)
-            return tuple(_Item(f"heels[{f}]", "sites", sites(f, (2, 3))) for f in sk.feet)
-        if part == "toes":
-            return tuple(_Item(f"toes[{f}]", "sites", sites(f, (0, 1))) for f in sk.feet)
-        if part == "buttocks":
-            return tuple(_Item(f"buttocks[{h}]", "geoms", geoms_of(h)) for h in sk.hips)
-        if part == "hands":
-            return tuple(_Item(f"hands[{h.name}]", "geoms", geoms_of(h.name)) for h in self.hands)
-        if part in ("back", "trunk"):
-            return (_Item(f"{part}[{self.chest.name}]", "geoms", geoms_of(self.chest.name)),)
-        if part == "head":
-            return (_Item(f"head[{sk.head}]", "geoms", geoms_of(sk.head)),)
-        if part in ("knees", "elbows"):  # the distal end of the thigh / upper arm
-            ends = (
-                [self._parent(self._parent(sk.bone(f))) for f in sk.feet]
-                if part == "knees"
-                else [self._parent(self._parent(h)) for h in self.hands]
-            )
-            out = []
-            for bone in ends:
-                capsules = [g for g in geoms_of(bone.name) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
-                if not capsules:
-                    raise ConfigError(f"start.contacts: {part}: bone {bone.name!r} has no capsule to find its end")
-                out.append(_Item(f"{part}[{bone.name}]", "end", (capsules[0],)))
-            return tuple(out)
-        raise ConfigError(f"start.contacts: unknown part {part!r}; parts are {', '.join(PARTS)}")
+        model = self.built.model
+        if part not in self.named:
+            raise ConfigError(f"start.contacts: unknown part {part!r}; parts are {', '.join(PARTS)}")
+        named = self.named[part]
+        out = []
+        for bone in named.bones:
+            label = f"{part}[{bone}]"
+            if named.points == "soles":
+                out.append(_Item(label, "sites", tuple(model.site(f"{bone}:sole{k}").id for k in named.corners)))
+            elif named.points == "ends":
+                try:
+                    out.append(_Item(label, "end", (end_capsule(model, part, bone),)))
+                except ConfigError as error:
+                    raise ConfigError(f"start.contacts: {error}") from None
+            else:
+                body = model.body(bone).id
+                out.append(_Item(label, "geoms", tuple(g for g in range(model.ngeom) if model.geom_bodyid[g] == body)))
+        return tuple(out)
 
     def posture(self, name: str) -> PoseConfig:
         """Returns a posture template (``POSTURES``) as a pose of this body's joints.
@@ -323,11 +324,7 @@ def _item_point(model: mujoco.MjModel, data: mujoco.MjData, item: _Item) -> np.n
         points = np.array([_lowest(model, data, g) for g in item.ids])
         return points[points[:, 2].argmin()]
     g = item.ids[0]
-    axis = data.geom_xmat[g].reshape(3, 3)[:, 2] * model.geom_size[g, 1]
-    origin = data.xpos[model.geom_bodyid[g]]
-    ends = [data.geom_xpos[g] + axis, data.geom_xpos[g] - axis]
-    end = max(ends, key=lambda p: np.linalg.norm(p - origin))
-    return end - np.array([0.0, 0.0, model.geom_size[g, 0]])
+    return capsule_end(model, data, g) - np.array([0.0, 0.0, model.geom_size[g, 0]])
 
 
 def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
