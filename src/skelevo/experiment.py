@@ -343,7 +343,7 @@ def _evolve_in(
         optimizer = make_optimizer(evaluator, config)
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
-        rundir.start(out, config, scene.seated_state, resuming)
+        rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
         if screen:
             write_json(out / BONE_SCREEN, screen)
         elif (out / BONE_SCREEN).is_file():  # a resumed run whose bones were screened when it started

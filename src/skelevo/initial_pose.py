@@ -9,6 +9,10 @@ settles under gravity, contacts and the tone holding it for ``poses.settle_time`
 physical state is where every evaluation starts. It is a deterministic function of the
 config, so it is regenerated rather than shipped, and the run directory stores it
 (``seated_state.npy``) for replay.
+
+A task with ``[start]`` names its start by posture and contacts instead: the start pose is
+found for the body given (``skelevo.start_pose.find_start_pose``) and put down directly
+(no script); its settled state is the same settling of that pose, to the bit.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ class InitialPose:
     seated_state: (nstate,) mjSTATE_FULLPHYSICS at time 0. seated_ctrl, standing_ctrl,
     via_ctrl: (nu,) tone targets of the three poses, rad. The kinematic lying-to-seated
     motion that comes before the settling is only needed to show the whole motion: see
-    ``lying_to_seated``.
+    ``lying_to_seated``. found: the start found for a task's ``[start]``
+    (``start_pose.FoundPose.record()``: its angles, contact heights, tries), else None.
     """
 
     settling: np.ndarray
@@ -40,6 +45,7 @@ class InitialPose:
     seated_ctrl: np.ndarray
     standing_ctrl: np.ndarray
     via_ctrl: np.ndarray
+    found: dict | None = None
 
 
 def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
@@ -68,9 +74,13 @@ def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
 def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
-    poses = config.poses
-    if config.start is not None:  # the start-pose finder (skelevo.start_pose) is not part of this build yet
-        raise ConfigError("start: finding a start pose is not available yet; give the start as [poses.seated]")
+    poses, found = config.poses, None
+    if config.start is not None:  # the start pose is found for this body, then settled as a placed poses.seated
+        from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
+
+        start = config.start
+        pose = find_start_pose(built, config, start.pose or start.posture, start.contacts or None, seat=start.seat)
+        poses, found = poses.model_copy(update={"seated": pose.pose, "reach": "placed"}), pose.record()
     checked_pose(built, poses.lying, "poses.lying")  # validated; the script interpolates its angles
     seated = checked_pose(built, poses.seated, "poses.seated")
     standing = checked_pose(built, poses.standing, "poses.standing")
@@ -98,6 +108,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         seated_ctrl=seated_ctrl,
         standing_ctrl=standing_ctrl,
         via_ctrl=via[built.actuator_of_qpos],
+        found=found,
     )
 
 
@@ -106,7 +117,7 @@ def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
     physics timestep over ``poses.script_time``, resting on the floor. (About 0.8 s of
     Python for the default: computed only when a motion is shown, not for evaluation.)"""
     poses, h = config.poses, built.model.opt.timestep
-    if poses.reach != "script":  # the start pose is placed: no motion before the settling
+    if poses.reach != "script" or config.start is not None:  # the start pose is placed: no motion before the settling
         return np.empty((0, built.model.nq))
     frames = max(2, int(round(poses.script_time / h)))
     script = []

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skelevo import rundir
 from skelevo.config import Config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
@@ -76,6 +77,12 @@ def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -
         if stored.shape != seated.shape or not np.array_equal(stored, seated):
             evaluator.close()
             raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
+        if evaluator.scene.found_start is not None:
+            try:
+                rundir.check_found_start(run_dir, evaluator.scene.found_start, "cannot replay")
+            except ConfigError:
+                evaluator.close()
+                raise
     return result, evaluator
 
 

@@ -1,7 +1,8 @@
 """The run directory's lifecycle: start a new run, continue an interrupted one, never
 overwrite anything silently.
 
-A run directory holds ``config.toml``, ``skeleton.toml``, ``seated_state.npy``, the
+A run directory holds ``config.toml``, ``skeleton.toml``, ``seated_state.npy`` (and, for a
+task with ``[start]``, ``start_pose.json``: the start found for the body), the
 checkpoint of the last finished iteration (``checkpoint.json``) and, once the run is
 over, ``result.json``. Every file is written atomically, so a run killed at any moment
 (even ``kill -9``) leaves at worst a stray temporary file, which is removed on resume.
@@ -9,6 +10,7 @@ over, ``result.json``. Every file is written atomically, so a run killed at any 
 
 from __future__ import annotations
 
+import json
 import re
 import signal
 from collections.abc import Iterator
@@ -19,8 +21,11 @@ import numpy as np
 
 from skelevo.config import Config, load_config, with_overrides
 from skelevo.errors import ConfigError
-from skelevo.results import write_atomic, write_npy
+from skelevo.results import jsonable, write_atomic, write_json, write_npy
 from skelevo.skeleton import skeleton_text
+
+START_POSE = "start_pose.json"
+"""The start found for a task's ``[start]``: angles, contact heights, tries."""
 
 # What results.write_atomic leaves behind when killed mid-write: ".NAME.XXXXXXXX.tmp".
 _STRAY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
@@ -99,9 +104,11 @@ def choose(out: Path, config: Config, force: bool) -> bool:
     return False
 
 
-def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool) -> None:
+def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool, found_start: dict | None = None) -> None:
     """Writes the files that define the run; when resuming, checks the directory's copies
-    describe the same run (same skeleton, same seated state from this MuJoCo)."""
+    describe the same run (same skeleton, same seated state from this MuJoCo). found_start:
+    the start found for a task's ``[start]`` (``FoundPose.record()``), written as
+    ``start_pose.json`` and checked like the seated state."""
     for stray in out.iterdir():
         if _STRAY.match(stray.name):
             stray.unlink(missing_ok=True)
@@ -118,9 +125,27 @@ def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool) -
                 raise ConfigError(f"{state}: cannot read ({exc}); cannot resume") from None
             if previous.shape != seated_state.shape or not np.array_equal(previous, seated_state):
                 raise ConfigError(f"{state}: differs from the seated state this MuJoCo computes; cannot resume")
+        if found_start is not None and (out / START_POSE).is_file():
+            check_found_start(out, found_start, "cannot resume")
     write_atomic(out / "config.toml", config.to_toml().encode())
     write_atomic(out / "skeleton.toml", skeleton.encode())
     write_npy(out / "seated_state.npy", seated_state)
+    if found_start is not None:
+        write_json(out / START_POSE, found_start)
+    else:
+        (out / START_POSE).unlink(missing_ok=True)
+
+
+def check_found_start(run_dir: Path, found_start: dict, consequence: str) -> None:
+    """Raises ConfigError (ending in ``consequence``) unless the run directory's
+    ``start_pose.json`` is the start found now."""
+    path = Path(run_dir) / START_POSE
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc}); {consequence}") from None
+    if stored != jsonable(found_start):
+        raise ConfigError(f"{path}: differs from the start pose found now; {consequence}")
 
 
 @contextmanager

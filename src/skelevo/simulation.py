@@ -45,6 +45,7 @@ class Scene:
     via_ctrl: np.ndarray  # (nu,) tone targets of poses.via (used when tone.via_time > 0), rad
     settling: np.ndarray  # (frames x nq) the seated pose settling before time 0
     chained: bool = False  # a stage after the first: it starts where the previous one ended
+    found_start: dict | None = None  # the start found for a task's [start] (FoundPose.record()), else None
 
     @cached_property
     def script(self) -> np.ndarray:
@@ -281,4 +282,5 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
         standing_ctrl=initial.standing_ctrl,
         via_ctrl=initial.via_ctrl,
         settling=initial.settling,
+        found_start=initial.found,
     )

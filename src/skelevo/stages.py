@@ -172,7 +172,7 @@ def _run_stage(
     with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
         scene = evaluator.scene
         if out is not None and k == 0:
-            rundir.start(out, config, scene.seated_state, resuming)
+            rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
         elif out is not None:
             _check_or_store(out, k, scene.seated_state, resuming)
         optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
