@@ -102,13 +102,16 @@ def test_the_skeleton_command_writes_a_loadable_file_and_refuses_impossible_bodi
     assert all(name in listed for name in SHIPPED_BODIES)
 
 
-def test_the_shipped_tasks_are_listed_and_the_default_is_the_papers_floor_sit(capsys):
-    assert {"floor-sit", "chair", "supine"} <= set(shipped_tasks())
+def test_the_shipped_tasks_are_listed_and_the_default_is_the_crouch(capsys):
+    assert {"crouch", "floor-sit", "chair", "supine", "prone"} <= set(shipped_tasks())
     assert main(["task", "--list"]) == 0
-    assert "chair:" in capsys.readouterr().out
+    listed = capsys.readouterr().out
+    assert all(f"{name}:" in listed for name in ("crouch", "floor-sit", "chair", "supine", "prone"))
     default = parse_config(tomllib.loads(load_config().to_toml()))
-    assert default.task == "floor-sit" and default == load_config(task="floor-sit")
-    assert not default.scene.seat.enabled and default.poses.reach == "script"
+    assert default.task == "crouch" and default == load_config(task="crouch")
+    assert not default.scene.seat.enabled and default.poses.reach == "script" and default.start is None
+    seated = load_config(task="floor-sit")  # the paper's start, found per body: buttocks, heels, hands down
+    assert seated.start.posture == "floor-sit" and seated.start.contacts == ["buttocks", "heels", "hands"]
 
 
 def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_to_that_skeleton_only(tmp_path):
@@ -117,8 +120,7 @@ def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_t
     mine = load_config(path)
     assert mine.scene.seat.enabled and mine.scene.seat.depth == 0.3
     assert (
-        load_config(path, task="floor-sit").scene.seat.depth == 0.3
-        and not load_config(task="floor-sit").scene.seat.enabled
+        load_config(path, task="crouch").scene.seat.depth == 0.3 and not load_config(task="crouch").scene.seat.enabled
     )
     female, male = load_config(skeleton="adult-female"), load_config()
     assert female.poses.seated.root_pitch == -5.0 and male.poses.seated.root_pitch == -10.0

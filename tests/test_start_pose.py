@@ -2,16 +2,21 @@
 
 import copy
 import itertools
+import json
 
 import mujoco
 import numpy as np
 import pytest
 
+import skelevo
 from skelevo.anthropometry import generate, to_toml
+from skelevo.cli import main
 from skelevo.config import PoseConfig, load_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.initial_pose import make_initial_pose
 from skelevo.model import build_model, pose_qpos
+from skelevo.motion import open_run
+from skelevo.parts import PartReader
 from skelevo.simulation import _quiet_mujoco_log
 from skelevo.skeleton import load_skeleton
 from skelevo.start_pose import CONTACTS, BodyParts, find_start_pose
@@ -171,3 +176,62 @@ def test_contacts_no_body_can_put_down_are_one_clear_error_naming_start_contacts
         find_start_pose(built, config, "kneel", ["knees"])
     with pytest.raises(ConfigError, match=r"^start\.contacts: name at least one part"):
         find_start_pose(built, config, "prone", [])
+
+
+@pytest.mark.parametrize("posture", ["supine", "prone"])
+def test_a_start_and_a_stage_goal_read_a_part_the_same_way(found, posture):
+    # What the finder put down, a stage goal's contacts (skelevo.parts) find on the floor.
+    config, built, start = found("adult-male", posture)
+    reader = PartReader(built)
+    data = mujoco.MjData(built.model)
+    mujoco.mj_setState(built.model, data, start.settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    reader.pose(data.qpos)
+    for part, height in start.contacts_reached.items():
+        assert reader.floor_gaps(part).max() == pytest.approx(height, abs=1e-9) or height == 0.0
+        assert reader.floor_gaps(part).max() <= config.fitness.ground_tolerance
+
+
+QUICK_FLOOR_SIT = """\
+task = "floor-sit"
+seed = 0
+threads = 1
+[evolution]
+population = 4
+max_iterations = 1
+"""
+
+
+def test_a_task_with_a_start_runs_from_the_start_found_and_records_it_in_the_run_directory(tmp_path):
+    config_path = tmp_path / "quick.toml"
+    config_path.write_text(QUICK_FLOOR_SIT)
+    out = tmp_path / "run"
+    code = main(["run", "--config", str(config_path), "--out", str(out), "--no-render", "--no-export"])
+    assert code in (0, 1) and (out / "result.json").is_file()  # ran to its end (1: one iteration was not enough)
+
+    config = load_config(config_path)
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    start = find_start_pose(built, config, config.start.posture, config.start.contacts)
+    recorded = json.loads((out / "start_pose.json").read_text())
+    assert recorded == start.record()
+    assert set(recorded["contacts_m"]) == {"buttocks", "heels", "hands"}
+    assert max(recorded["contacts_m"].values()) <= config.fitness.ground_tolerance and recorded["tries"] > 0
+    assert np.array_equal(np.load(out / "seated_state.npy"), start.settled_state)  # the run began there
+
+    # A replay regenerates the start and refuses a run directory whose found start differs.
+    open_run(out, stage=0)[1].close()
+    recorded["joints_deg"]["L-Knee"] = [1.0]
+    (out / "start_pose.json").write_text(json.dumps(recorded))
+    with pytest.raises(ConfigError, match="start_pose.json: differs from the start pose found now; cannot replay"):
+        open_run(out, stage=0)
+
+
+@pytest.mark.parametrize("task, stage, budget", [("floor-sit", "crouch", 15), ("prone", "roll", 15)])
+def test_the_first_stage_from_a_found_start_is_learned(tmp_path, task, stage, budget):
+    # Seed 0, the paper's population, only the first stage: every skeleton reaches its goal
+    # within the budget of iterations.
+    overrides = {"seed": 0, "threads": 1, "evolution": {"max_iterations": budget}}
+    config = with_overrides(load_config(task=task), overrides, "test")
+    first = config.model_copy(update={"stages": config.stages[:1]})
+    assert first.stages[0].name == stage
+    record = skelevo.run(first, out=tmp_path / "run", render=False, export=False).record
+    assert record.stages[0].success and record.stages[0].iterations <= budget

@@ -413,7 +413,7 @@ class Config(_Section):
     seed: Annotated[int, Field(ge=0)] = 0
     skeleton: str = "adult-male"
     """A shipped skeleton name or a path to a .skeleton.toml file."""
-    task: str = "floor-sit"
+    task: str = "crouch"
     """A shipped task name or a path to a .task.toml file; its sections are applied under
     this file's (see skelevo.tasks)."""
     threads: Annotated[int, Field(ge=0, le=1024)] = 0
