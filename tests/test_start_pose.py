@@ -235,3 +235,13 @@ def test_the_first_stage_from_a_found_start_is_learned(tmp_path, task, stage, bu
     assert first.stages[0].name == stage
     record = skelevo.run(first, out=tmp_path / "run", render=False, export=False).record
     assert record.stages[0].success and record.stages[0].iterations <= budget
+
+
+def test_a_task_whose_start_cannot_be_put_down_is_one_line_naming_its_file_key_and_line(tmp_path, capsys):
+    task = tmp_path / "face-down.task.toml"
+    task.write_text('description = "heels down face down"\n[start]\nposture = "prone"\ncontacts = ["trunk", "heels"]\n')
+    out = tmp_path / "run"
+    assert main(["run", "--task", str(task), "--out", str(out), "--threads", "1", "--no-render"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"skelevo: error: {task}: start.contacts (line 4): cannot put trunk, heels down from prone")
+    assert err.count("\n") == 1 and not out.exists()

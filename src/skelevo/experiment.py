@@ -135,6 +135,8 @@ def open_evaluator(config: Config, source: str = "config", backend: str = "threa
     except BackendError:
         raise
     except ConfigError as exc:
+        if exc.located:
+            raise
         raise ConfigError(f"{source}: {exc}") from None
 
 

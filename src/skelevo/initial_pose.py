@@ -23,9 +23,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skelevo.config import Config, PoseConfig
+from skelevo.config import Config, PoseConfig, line_of
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, pose_qpos
+from skelevo.tasks import load_task
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,10 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
 
         start = config.start
-        pose = find_start_pose(built, config, start.pose or start.posture, start.contacts or None, seat=start.seat)
+        try:
+            pose = find_start_pose(built, config, start.pose or start.posture, start.contacts or None, seat=start.seat)
+        except ConfigError as exc:
+            raise _in_task_file(config, exc) from None
         poses, found = poses.model_copy(update={"seated": pose.pose, "reach": "placed"}), pose.record()
     checked_pose(built, poses.lying, "poses.lying")  # validated; the script interpolates its angles
     seated = checked_pose(built, poses.seated, "poses.seated")
@@ -110,6 +114,17 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         via_ctrl=via[built.actuator_of_qpos],
         found=found,
     )
+
+
+def _in_task_file(config: Config, error: ConfigError) -> ConfigError:
+    """Returns a start error ("start.contacts: ...") naming the task file and the line of
+    its key, when the task file sets ``[start]`` (not a config file)."""
+    document, source, text = load_task(config.task)
+    key, rest = error.message.split(": ", 1)
+    if "start" not in document or not key.startswith("start"):
+        return error
+    loc = tuple(key.split(".")[:2])  # start.pose.joints.X: the line of start.pose
+    return ConfigError(f"{source}: {key}{line_of(text, loc)}: {rest}", located=True)
 
 
 def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
