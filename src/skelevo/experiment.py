@@ -337,7 +337,7 @@ def _evolve_in(
     from skelevo import rundir
     from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
     from skelevo.evolution import replay
-    from skelevo.results import iteration_record, jsonable, machine_info, result_record, write_json
+    from skelevo.results import iteration_record, jsonable, machine_info, result_record, resumed_timings, write_json
 
     started = time.perf_counter()
 
@@ -357,14 +357,10 @@ def _evolve_in(
             write_json(out / BONE_SCREEN, screen)
         elif (out / BONE_SCREEN).is_file():  # a resumed run whose bones were screened when it started
             screen = json.loads((out / BONE_SCREEN).read_text())
-        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+        earlier = checkpoint.timings if checkpoint else None
 
         def timings() -> dict:
-            return {
-                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
-                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
-                "resumes": earlier["resumes"] + 1,
-            }
+            return resumed_timings(earlier, started, evaluator)
 
         def on_step(so_far: EvolutionResult) -> None:
             save_checkpoint(out, config, optimizer, so_far, timings())

@@ -14,6 +14,7 @@ import os
 import platform
 import signal
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -170,17 +171,11 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, extra: dict) -> dict:
-    """Returns the content of result.json."""
+def outcome_record(result: EvolutionResult) -> dict:
+    """Returns what result.json says of an evolution's end: its best (1-based index,
+    forces, fitness, standing), how many stand, and the history."""
     last = result.history[-1]
     return {
-        "success": result.success,
-        "iterations": result.iterations,
-        "evaluations": result.evaluations,
-        "diverged_evaluations": result.diverged,
-        "seed": config.seed,
-        "population_size": config.evolution.population,
-        "active_bones": list(plan.bones),
         "best": {
             "index": last.best + 1,
             "forces_Ns": last.forces[last.best],
@@ -189,6 +184,31 @@ def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, ex
         },
         "standing_at_end": int(last.standing.sum()),
         "history": [iteration_record(row) for row in result.history],
+    }
+
+
+def resumed_timings(earlier: dict | None, started: float, evaluator) -> dict:
+    """Returns a run's timings so far: wall s and simulated steps since ``started`` (a
+    perf_counter reading) added to those of the checkpoint it resumed (``earlier``)."""
+    earlier = earlier or {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+    return {
+        "wall_s": earlier["wall_s"] + time.perf_counter() - started,
+        "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
+        "resumes": earlier["resumes"] + 1,
+    }
+
+
+def result_record(config: Config, plan: ImpulsePlan, result: EvolutionResult, extra: dict) -> dict:
+    """Returns the content of result.json."""
+    return {
+        "success": result.success,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "diverged_evaluations": result.diverged,
+        "seed": config.seed,
+        "population_size": config.evolution.population,
+        "active_bones": list(plan.bones),
+        **outcome_record(result),
         **extra,
         "config": config.model_dump(),
     }

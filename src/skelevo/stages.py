@@ -35,7 +35,7 @@ from skelevo.initial_pose import checked_pose
 from skelevo.model import build_model
 from skelevo.optimizers import Iteration, make_optimizer
 from skelevo.record import StageRecord
-from skelevo.results import iteration_record, machine_info, write_npy
+from skelevo.results import machine_info, outcome_record, resumed_timings, write_npy
 from skelevo.simulation import Scene, StageStart
 from skelevo.skeleton import load_skeleton
 from skelevo.tasks import load_task
@@ -178,14 +178,10 @@ def _run_stage(
         optimizer = make_optimizer(scene.plan, stage_cfg.evolution, np.random.default_rng([config.seed, k]))
         name = checkpoint_name(k)
         checkpoint = load_checkpoint(out, stage_cfg, optimizer.name, scene.plan.size, name) if resuming else None
-        earlier = checkpoint.timings if checkpoint else {"wall_s": 0.0, "simulated_steps": 0, "resumes": -1}
+        earlier = checkpoint.timings if checkpoint else None
 
         def timings() -> dict:
-            return {
-                "wall_s": earlier["wall_s"] + time.perf_counter() - started,
-                "simulated_steps": earlier["simulated_steps"] + evaluator.steps_simulated,
-                "resumes": earlier["resumes"] + 1,
-            }
+            return resumed_timings(earlier, started, evaluator)
 
         def on_iteration(row, so_far) -> None:
             if out is not None:
@@ -228,7 +224,7 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
     name, success, iterations, evaluations, best genome, start state file and history."""
     stages = []
     for k, run in enumerate(runs):
-        result, last = run.result, run.result.history[-1]
+        result = run.result
         stages.append(
             {
                 "name": run.name,
@@ -238,14 +234,7 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
                 "diverged_evaluations": result.diverged,
                 "active_bones": run.active_bones,
                 "start_state": start_file(k),
-                "best": {
-                    "index": last.best + 1,
-                    "forces_Ns": last.forces[last.best],
-                    "fitness": last.fitness[last.best],
-                    "standing": last.standing[last.best],
-                },
-                "standing_at_end": int(last.standing.sum()),
-                "history": [iteration_record(row) for row in result.history],
+                **outcome_record(result),
             }
         )
     success = len(runs) == len(config.stages) and runs[-1].result.success
