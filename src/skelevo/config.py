@@ -367,6 +367,12 @@ class EvolutionConfig(_Section):
     per iteration (Table II): min(population - 1, max(1, ceil((iteration - 1) * this)))."""
     protect_standing: bool = True
     """Skeletons that stand (fitness 0) are never replaced; they pass as elite."""
+    polish: Annotated[int, Field(ge=0, le=10_000)] = 0
+    """Iterations of polish after success (skelevo.polish): the same operators among the
+    standing population ranked by the external impulse each needs, lowest first; a clone
+    is kept only if it stands and needs less. 0: none (the paper)."""
+    polish_sigma: PositiveFloat = 0.3
+    """Polish's mutation standard deviation as a fraction of each bone's interval width."""
     optimizer: OptimizerName = "paper"
     """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
     per iteration. 'random': uniform random search, 'population' genomes per iteration.

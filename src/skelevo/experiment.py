@@ -377,6 +377,7 @@ def _evolve_in(
                 say(f"resuming after iteration {so_far.iterations} ({out / CHECKPOINT})")
                 tell(so_far.history)
             result = evolve(evaluator, config, optimizer, so_far, on_step)
+            polished = _polish(evaluator, config, result, say) if config.evolution.polish and result.success else None
         except KeyboardInterrupt:
             raise RunInterrupted(out, saved_iteration(out)) from None
     record = result_record(
@@ -397,8 +398,74 @@ def _evolve_in(
             },
         },
     )
+    if polished is not None:
+        _add_polish(record, polished, scene, config.threads)
     _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
+
+
+def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Say):
+    """Returns the polished last population (``skelevo.polish``) of a successful run.
+
+    Its generator is the run's seed with stream 3 (the bone screen's is 1), so a resumed
+    run polishes to the same result."""
+    from skelevo.polish import polish
+
+    last = result.history[-1]
+    evolution = config.evolution
+    impulse = last.skeletons["impulse_bw"]
+    rng = np.random.default_rng([config.seed, 3])
+    polished = polish(
+        evaluator, evaluator.scene.plan, last.forces, impulse, evolution.polish, evolution.polish_sigma, rng
+    )
+    before, after = impulse[last.best], polished.impulse[polished.best]
+    say(
+        f"polish: {evolution.polish} iterations, {polished.evaluations} evaluations: the best needs {after:.3f} x "
+        f"body weight x 1 s of external impulse, was {before:.3f} ({100 * (1 - after / before):.0f} % less)"
+    )
+    return polished
+
+
+def _add_polish(record: dict, polished, scene, threads: int) -> None:
+    """Records what polish changed in result.json: ``polish`` (the best and median
+    impulse before and after, per iteration the members replaced (1-based), the polished
+    population), and ``best`` becomes the polished best, the motion the run exports;
+    ``polish.before.best`` keeps the one evolution found, with its realism measures."""
+    from skelevo.realism import measure_population
+
+    first = dict(record["best"])
+    [measures] = measure_population(scene, np.array([first["forces_Ns"]], dtype=float), threads)
+    first["realism"] = None if measures is None else measures.to_json()
+    before = [member["total_impulse_body_weight_s"] for member in record["history"][-1]["skeletons"]]
+    record["polish"] = {
+        "iterations": len(polished.steps),
+        "evaluations": polished.evaluations,
+        "before": {"best": first, "median_impulse_bw": float(np.median(before))},
+        "after": {
+            "best_impulse_bw": float(polished.impulse[polished.best]),
+            "median_impulse_bw": float(np.median(polished.impulse)),
+        },
+        "history": [
+            {
+                "iteration": step.iteration,
+                "evaluations": step.evaluations,
+                "replaced": [i + 1 for i in step.replaced],
+                "impulse_bw": step.impulse.tolist(),
+            }  # fmt: skip
+            for step in polished.steps
+        ],
+        "population": [
+            {"index": i + 1, "forces_Ns": genome.tolist(), "impulse_bw": float(impulse)}
+            for i, (genome, impulse) in enumerate(zip(polished.population, polished.impulse, strict=True))
+        ],
+    }
+    record["best"] = {
+        "index": polished.best + 1,
+        "forces_Ns": polished.population[polished.best].tolist(),
+        "fitness": 0.0,
+        "standing": True,
+        "polished": True,
+    }
 
 
 def _verdict(done: RunRecord) -> str:

@@ -108,19 +108,20 @@ def replay_members(
     """Returns the motions of some members (1-based; None: the best) at an iteration
     (1-based; default the last) of a finished run (of a staged run: of stage ``stage``,
     0-based, default the last run), simulated in one batch."""
-    iteration = RunRecord.load(Path(run_dir)).iteration(iteration, stage).iteration
+    # iteration None stays None: the record's best is then the polished best, if polished
     return replay_pairs(run_dir, [(iteration, number) for number in members], stage=stage)
 
 
 def replay_pairs(
     run_dir: Path,
-    pairs: Sequence[tuple[int, int | None]],
+    pairs: Sequence[tuple[int | None, int | None]],
     threads: int | None = 1,
     stage: int | None = None,
     simulations: RunSimulations | None = None,
 ) -> Replayed:
     """Returns the motions of (iteration, member) pairs of a finished run (both 1-based;
-    member None: that iteration's best; of a staged run: of stage ``stage``, 0-based,
+    iteration None: the last; member None: that iteration's best (both None: the run's
+    best, after polish the polished best); of a staged run: of stage ``stage``, 0-based,
     default the last run), simulated in one batch, each distinct genome once (an elite
     is the same genome at every iteration it survives), on threads native threads (None:
     the run config's); or taken from simulations of the whole run, simulating nothing."""

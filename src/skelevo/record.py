@@ -95,6 +95,24 @@ class IterationRecord:
         )
 
 
+def _polished_best(polish: dict | None) -> Member | None:
+    """Returns the polished best of result.json's ``polish`` (None without polish)."""
+    if not polish:
+        return None
+    best = min(polish["population"], key=lambda member: member["impulse_bw"])
+    return Member(
+        number=int(best["index"]),
+        forces=np.array(best["forces_Ns"], dtype=float),
+        fitness=0.0,
+        standing=True,
+        outcome="standing",
+        settled=True,
+        peak_com_height=math.nan,
+        peak_foot_lift=math.nan,
+        total_impulse=float(best["impulse_bw"]),
+    )
+
+
 def _number(value) -> float:
     return math.nan if value is None else float(value)
 
@@ -154,6 +172,7 @@ class RunRecord:
     bone_screen: dict | None  # what an auto-bones screen chose and spent
     stages: tuple[StageRecord, ...]  # of a staged run, the stages it ran, in order; else empty
     failed_stage: str | None  # of a staged run that failed, the stage it failed at
+    polished: Member | None  # with evolution.polish: the polished best, the motion exported
     document: dict  # result.json as read, for keys not typed here (config, machine)
 
     @classmethod
@@ -187,6 +206,7 @@ class RunRecord:
                 bone_screen=document.get("bone_screen"),
                 stages=stages,
                 failed_stage=document.get("failed_stage"),
+                polished=_polished_best(document.get("polish")),
                 document=document,
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -226,6 +246,8 @@ class RunRecord:
         """Returns member ``number`` (1-based; None: the best) of an iteration (1-based;
         None: the last) (of a staged run: of stage ``stage``, 0-based, default the last);
         raises ConfigError (field "member" or "iteration") when there is no such one."""
+        if number is None and iteration is None and stage is None and self.polished is not None:
+            return self.polished
         row = self.iteration(iteration, stage)
         if number is None:
             return row.best_member
@@ -235,5 +257,5 @@ class RunRecord:
 
     @property
     def best(self) -> Member:
-        """Returns the best member of the last iteration."""
-        return self.history[-1].best_member
+        """Returns the best member of the last iteration (after polish: the polished best)."""
+        return self.polished or self.history[-1].best_member

@@ -65,6 +65,8 @@ def check_stages(config: Config) -> list[Config]:
     """Returns every stage's config, its key pose checked against the skeleton (ConfigError
     naming stages[k].key_pose), before anything is simulated or written."""
     configs = [stage_config(config, k) for k in range(len(config.stages))]
+    if config.evolution.polish:  # polish ranks one population; a staged run has one a stage (not built yet)
+        raise ConfigError("is for tasks without stages (not available for staged tasks yet)", field="polish")
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
     for k, stage in enumerate(config.stages):
         try:

@@ -9,7 +9,7 @@ from skelevo.cli import options
 from skelevo.errors import ConfigError
 
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_INTERRUPTED = 0, 1, 130
-_STORED = ("config", "seed", "max_iterations", "optimizer", "out", "skeleton", "task", "auto_bones", "force")
+_STORED = ("config", "seed", "max_iterations", "polish", "optimizer", "out", "skeleton", "task", "auto_bones", "force")
 
 
 def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
@@ -21,6 +21,7 @@ def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
     run.add_argument("--seed", type=options.non_negative_int)
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
     run.add_argument("--max-iterations", type=options.non_negative_int)
+    run.add_argument("--polish", type=options.non_negative_int, help="iterations after success that lower the help")
     run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
     run.add_argument("--no-render", action="store_true", help="skip the video and film strip (plots and report stay)")
@@ -58,6 +59,7 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
         config, source = None, None
     else:
         overrides = {"seed": args.seed, "max_iterations": args.max_iterations, "optimizer": args.optimizer}
+        overrides["polish"] = args.polish
         overrides = {key: value for key, value in overrides.items() if value is not None}
         if args.auto_bones:
             overrides["active_bones"] = "auto"

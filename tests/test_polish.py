@@ -1,0 +1,57 @@
+"""Polish: after success, the same operators lower the help every skeleton needs, and
+every skeleton keeps standing."""
+
+import json
+
+import numpy as np
+import pytest
+
+import skelevo
+from skelevo.cli import main
+from skelevo.experiment import evolve
+from skelevo.polish import polish
+
+
+@pytest.fixture(scope="module")
+def standing_population(evaluator, config):
+    result = evolve(evaluator, config)
+    assert result.success
+    last = result.history[-1]
+    return last.forces, last.skeletons["impulse_bw"]
+
+
+def test_polish_never_lets_a_skeleton_fall_nor_need_more_help(evaluator, standing_population):
+    population, impulse = standing_population
+    polished = polish(evaluator, evaluator.plan, population, impulse, 3, 0.3, np.random.default_rng(0))
+    again = evaluator(polished.population)
+    assert again.standing.all()
+    assert np.array_equal(again.impulse_bw, polished.impulse)
+    assert np.all(polished.impulse <= impulse)
+    assert polished.impulse[polished.best] == polished.impulse.min() <= impulse.min()
+    assert polished.evaluations == 3 * (len(population) - 1)
+
+
+def test_a_polished_run_records_what_changed_and_exports_the_polished_best(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--polish", "3", "--threads", "2", "--no-render", "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    polished = result["polish"]
+    assert polished["iterations"] == 3 and polished["evaluations"] == 27
+    before = polished["before"]["best"]["realism"]["impulse_bw"]
+    assert result["best"]["polished"] and result["best"]["realism"]["impulse_bw"] < before
+    motion = skelevo.replay(out)
+    assert motion.standing
+    assert np.allclose(motion.forces, result["best"]["forces_Ns"])
+    assert "polish: 3 iterations, 27 evaluations" in capsys.readouterr().out
+
+    again = tmp_path / "again"  # the same command again: the same polish
+    main(["run", "--polish", "3", "--threads", "1", "--no-render", "--no-export", "--out", str(again)])
+    second = json.loads((again / "result.json").read_text())
+    assert second["polish"] == polished and second["best"] == result["best"]
+
+
+def test_polish_of_a_staged_task_is_refused_in_one_line(tmp_path, capsys):
+    assert main(["run", "--task", "supine", "--polish", "2", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--polish" in err[0]
+    assert not (tmp_path / "run").exists()
