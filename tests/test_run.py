@@ -79,6 +79,21 @@ def test_the_run_directory_replays_the_best_motion_exactly(short_run):
     assert 0 < motion.rise_start < len(motion.qpos)
 
 
+def test_a_run_keeps_its_own_config_when_the_task_it_names_changes(short_run, tmp_path):
+    """The run directory's config.toml is the whole config: a shipped task that changed
+    since (here: the file now names another task) does not change what it replays."""
+    import shutil
+
+    _, result, out = short_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    text = (copy / "config.toml").read_text()
+    (copy / "config.toml").write_text(text.replace('task = "crouch"', 'task = "supine"'))
+    assert 'task = "supine"' in (copy / "config.toml").read_text()
+    motion = replay(copy)
+    assert motion.fitness == result["best"]["fitness"]
+
+
 def test_the_default_experiment_stands_every_skeleton_up_plausibly(tmp_path):
     status, result, _ = _run(tmp_path, "default")
     assert status == 0 and result["success"] and result["iterations"] <= 40

@@ -653,13 +653,20 @@ def _read_toml(path: str | Path | None) -> tuple[dict, str, str]:
         raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
 
 
-def load_config(path: str | Path | None = None, *, task: str | None = None, skeleton: str | None = None) -> Config:
+def load_config(
+    path: str | Path | None = None, *, task: str | None = None, skeleton: str | None = None, whole: bool = False
+) -> Config:
     """Returns the config in a TOML file, or the shipped default when ``path`` is None,
     with its task applied under it: defaults < task < the task's section for the skeleton
-    < the file. ``task`` and ``skeleton`` (command-line choices) replace the file's."""
+    < the file. ``task`` and ``skeleton`` (command-line choices) replace the file's.
+    whole: the file is a whole config as a run directory stores it (``Config.to_toml``):
+    its task is not applied again, so that a shipped task changed since the run was made
+    does not change the run's config."""
     default_data, default_text, _ = _read_toml(None)
     config = parse_config(default_data, "default config", default_text)
     data, text, source = _read_toml(path) if path is not None else ({}, "", "default config")
+    if whole:
+        return with_overrides(config, data, source, text)
     names = {
         "task": task or data.get("task", config.task),
         "skeleton": skeleton or data.get("skeleton", config.skeleton),

@@ -56,7 +56,7 @@ def stored_config(run_dir: Path, threads: int | None = None) -> Config:
     path = Path(run_dir) / "config.toml"
     if not path.is_file():
         raise ConfigError(f"{run_dir}: not a run directory (no config.toml)")
-    config = load_config(path)
+    config = load_config(path, whole=True)
     return config if threads is None else with_overrides(config, {"threads": threads}, "threads")
 
 
