@@ -1,13 +1,13 @@
-"""Polish (issue 13, not in the paper): less invisible impulse once every skeleton stands.
+"""Polish (issue 13, not in the paper): less invisible help once every skeleton stands.
 
 After a run succeeds, ``evolution.polish`` more iterations of the paper's own operators
 (ranking, elitism, cloning of the best, Gaussian mutation) run among the standing
-population with another ranking: by the external impulse the motion needs (``impulse``, a
-multiple of body weight x 1 s), lowest first, instead of by Psi (0 for all of them). A
-mutated clone replaces the member it was meant to replace only if it still stands and
-needs less impulse than that member, so every skeleton keeps standing and no member's impulse
-grows. The impulse of a genome is known without simulating it (chi x the sum of its
-impulses / body weight); standing is simulated.
+population with another ranking: by the external impulse the motion needs (a multiple
+of body weight x 1 s), lowest first, instead of by Psi (0 for all of them). A mutated
+clone replaces the member it was meant to replace only if it still stands and needs
+less external impulse than that member, so every skeleton keeps standing and no
+member's need grows. A genome's external impulse is known without simulating it
+(chi x the sum of its impulses / body weight); whether it stands is simulated.
 """
 
 from __future__ import annotations
