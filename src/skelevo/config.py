@@ -408,11 +408,18 @@ class StartConfig(_Section):
 
     posture: str
     """A template of joint angles and root pitch to start the search from (e.g. "supine")."""
-    contacts: list[PartName] = Field(default_factory=list)
-    """Parts that must rest on the floor (or seat)."""
+    contacts: list[PartName] | None = None
+    """Parts that must rest on the floor (or seat); left out: the posture's own."""
     pose: PoseConfig | None = None
     """Overrides the template's angles."""
     seat: bool = False
+
+    @field_validator("contacts")
+    @classmethod
+    def _some_contacts(cls, v: list[str] | None) -> list[str] | None:
+        if v is not None and not v:  # an empty list would silently mean the posture's own
+            raise ValueError("expected at least one part (leave the key out for the posture's own contacts)")
+        return v
 
 
 class Config(_Section):

@@ -393,6 +393,7 @@ def _evolve_in(
                 "config": "config.toml",
                 "skeleton": "skeleton.toml",
                 "seated_state": "seated_state.npy",
+                **({"start_pose": "start_pose.json"} if scene.found_start is not None else {}),
                 "note": "any skeleton's motion is the simulation of its forces_Ns from seated_state with "
                 "config.toml and skeleton.toml: `skelevo replay RUN_DIR --out motion.npz`",
             },

@@ -81,7 +81,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
 
         start = config.start
         try:
-            pose = find_start_pose(built, config, start.pose or start.posture, start.contacts or None, seat=start.seat)
+            pose = find_start_pose(built, config, start.pose or start.posture, start.contacts, seat=start.seat)
         except ConfigError as exc:
             raise _in_task_file(config, exc) from None
         poses, found = poses.model_copy(update={"seated": pose.pose, "reach": "placed"}), pose.record()
