@@ -59,10 +59,6 @@ def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -
     run_dir = Path(run_dir)
     result = RunRecord.load(run_dir)
     config = run_config(run_dir)
-    try:
-        stored = np.load(run_dir / "seated_state.npy", allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{run_dir}: cannot read seated_state.npy ({exc})") from None
     start = None
     k = result.stage_index(stage)
     if k is not None:
@@ -73,16 +69,14 @@ def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -
         config = stage_config(config, k)
     evaluator = Evaluator(config, threads=threads, start=start)
     if start is None:
-        seated = evaluator.scene.seated_state
-        if stored.shape != seated.shape or not np.array_equal(stored, seated):
-            evaluator.close()
-            raise ConfigError(f"{run_dir}: the seated state differs from the one this MuJoCo regenerates")
-        if evaluator.scene.found_start is not None:
-            try:
+        try:
+            seated = evaluator.scene.seated_state
+            rundir.check_stored_state(run_dir / "seated_state.npy", seated, "the seated state", "cannot replay")
+            if evaluator.scene.found_start is not None:
                 rundir.check_found_start(run_dir, evaluator.scene.found_start, "cannot replay")
-            except ConfigError:
-                evaluator.close()
-                raise
+        except ConfigError:
+            evaluator.close()
+            raise
     return result, evaluator
 
 

@@ -117,14 +117,8 @@ def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool, f
         stored = out / "skeleton.toml"
         if stored.is_file() and stored.read_text() != skeleton:
             raise ConfigError(f"{stored}: the skeleton changed since the run started; cannot resume")
-        state = out / "seated_state.npy"
-        if state.is_file():
-            try:
-                previous = np.load(state, allow_pickle=False)
-            except (OSError, ValueError) as exc:
-                raise ConfigError(f"{state}: cannot read ({exc}); cannot resume") from None
-            if previous.shape != seated_state.shape or not np.array_equal(previous, seated_state):
-                raise ConfigError(f"{state}: differs from the seated state this MuJoCo computes; cannot resume")
+        if (out / "seated_state.npy").is_file():
+            check_stored_state(out / "seated_state.npy", seated_state, "the seated state", "cannot resume")
         if found_start is not None and (out / START_POSE).is_file():
             check_found_start(out, found_start, "cannot resume")
     write_atomic(out / "config.toml", config.to_toml().encode())
@@ -134,6 +128,17 @@ def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool, f
         write_json(out / START_POSE, found_start)
     else:
         (out / START_POSE).unlink(missing_ok=True)
+
+
+def check_stored_state(path: Path, state: np.ndarray, what: str, consequence: str) -> None:
+    """Raises ConfigError (ending in ``consequence``) unless the .npy file ``path`` holds
+    exactly ``state`` (a start state this MuJoCo computes: ``what`` names it)."""
+    try:
+        stored = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc}); {consequence}") from None
+    if stored.shape != state.shape or not np.array_equal(stored, state):
+        raise ConfigError(f"{path}: differs from {what} this MuJoCo computes; {consequence}")
 
 
 def check_found_start(run_dir: Path, found_start: dict, consequence: str) -> None:

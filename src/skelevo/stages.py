@@ -94,19 +94,22 @@ def next_start(evaluator: Evaluator, result: EvolutionResult, key_pose) -> Stage
     """Returns where the next stage starts: the settled end of the best skeleton of this
     stage's last iteration (simulated once more: the simulation is deterministic)."""
     last = result.history[-1]
-    _, outcome = evaluate(evaluator.simulator, evaluator.goal, last.forces[last.best][None])
-    return StageStart(outcome.final_state[0].copy(), key_pose)
+    return settled_end(evaluator, last.forces[last.best], key_pose)
+
+
+def settled_end(evaluator: Evaluator, genome: np.ndarray, key_pose) -> StageStart:
+    """Returns the end of one genome's motion (n_genes,) as the start of the next stage,
+    its time set to 0, with the tone holding ``key_pose``."""
+    _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.asarray(genome)[None])
+    state = outcome.final_state[0].copy()
+    state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
+    return StageStart(state, key_pose)
 
 
 def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
     path = out / start_file(k)
     if resuming and path.is_file():
-        try:
-            previous = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"{path}: cannot read ({exc}); cannot resume") from None
-        if previous.shape != state.shape or not np.array_equal(previous, state):
-            raise ConfigError(f"{path}: differs from the start this MuJoCo computes for stage {k + 1}; cannot resume")
+        rundir.check_stored_state(path, state, f"the start of stage {k + 1}", "cannot resume")
     write_npy(path, state)
 
 
@@ -278,17 +281,10 @@ def chained_starts(
             forces = stage.best.forces
             if forces.shape != (evaluator.scene.plan.size,):
                 raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
-            _, outcome = evaluate(evaluator.simulator, evaluator.goal, forces[None])
-        start = StageStart(outcome.final_state[0].copy(), config.stages[k].key_pose)
-        start.state[0] = 0.0
+            start = settled_end(evaluator, forces, config.stages[k].key_pose)
         if run_dir is not None:
             path = Path(run_dir) / start_file(k + 1)
-            try:
-                stored = np.load(path, allow_pickle=False)
-            except (OSError, ValueError) as exc:
-                raise ConfigError(f"{run_dir}: cannot read {start_file(k + 1)} ({exc})") from None
-            if stored.shape != start.state.shape or not np.array_equal(stored, start.state):
-                raise ConfigError(f"{path}: differs from the start this MuJoCo regenerates for stage {k + 2}")
+            rundir.check_stored_state(path, start.state, f"the start of stage {k + 2}", "cannot replay")
         starts.append(start)
     return starts
 
@@ -312,6 +308,5 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
     else:
         for j in range(k):
             with Evaluator(stage_config(config, j), threads=threads, start=start) as evaluator:
-                _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.zeros((1, evaluator.scene.plan.size)))
-            start = StageStart(outcome.final_state[0].copy(), config.stages[j].key_pose)
+                start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size), config.stages[j].key_pose)
     return Evaluator(stage_config(config, k), threads=threads, start=start)
