@@ -94,7 +94,8 @@ def test_a_partial_config_may_choose_other_active_bones(tmp_path):
 
 
 def test_the_shipped_default_file_and_the_typed_defaults_agree():
-    assert load_config() == Config()
+    default = load_config()  # the default file, then its task (crouch), which adds only its [start]
+    assert default.start.posture == "crouch" and default.model_copy(update={"start": None}) == Config()
 
 
 def test_a_resumed_run_refuses_choices_that_belong_to_the_stored_run(tmp_path, capsys):

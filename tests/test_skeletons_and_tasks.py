@@ -13,7 +13,7 @@ from skelevo.impulses import make_plan
 from skelevo.model import build_model
 from skelevo.simulation import make_scene
 from skelevo.skeleton import load_skeleton, parse_skeleton, shipped_skeletons, skeleton_text
-from skelevo.tasks import shipped_tasks
+from skelevo.tasks import load_task, shipped_tasks
 
 SHIPPED_BODIES = {  # name: (stature m, mass kg, sex, neck)
     "adult-male": (1.75, 73.0, "male", False),
@@ -109,7 +109,8 @@ def test_the_shipped_tasks_are_listed_and_the_default_is_the_crouch(capsys):
     assert all(f"{name}:" in listed for name in ("crouch", "floor-sit", "chair", "supine", "prone"))
     default = parse_config(tomllib.loads(load_config().to_toml()))
     assert default.task == "crouch" and default == load_config(task="crouch")
-    assert not default.scene.seat.enabled and default.poses.reach == "script" and default.start is None
+    assert not default.scene.seat.enabled and default.poses.reach == "script"
+    assert default.start.posture == "crouch" and default.start.keep_given  # hand-set where it fits, else found
     seated = load_config(task="floor-sit")  # the paper's start, found per body: buttocks, heels, hands down
     assert seated.start.posture == "floor-sit" and seated.start.contacts == ["buttocks", "heels", "hands"]
 
@@ -122,9 +123,30 @@ def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_t
     assert (
         load_config(path, task="crouch").scene.seat.depth == 0.3 and not load_config(task="crouch").scene.seat.enabled
     )
-    female, male = load_config(skeleton="adult-female"), load_config()
+    section = tmp_path / "mine.task.toml"
+    section.write_text("[skeleton.adult-female.poses.seated]\nroot_pitch = -5.0\n")
+    female, male = load_config(task=str(section), skeleton="adult-female"), load_config(task=str(section))
     assert female.poses.seated.root_pitch == -5.0 and male.poses.seated.root_pitch == -10.0
-    assert load_config(skeleton="adult-male-neck").poses.seated == male.poses.seated
+    assert load_config(task=str(section), skeleton="adult-male-neck").poses.seated == male.poses.seated
+
+
+def test_no_shipped_task_keys_anything_on_a_skeletons_name():
+    for task in shipped_tasks():
+        assert "skeleton" not in load_task(task)[0], task
+        assert load_config(task=task, skeleton="adult-female").poses == load_config(task=task).poses
+
+
+def test_the_default_crouch_is_kept_where_it_fits_the_body_and_found_where_it_does_not():
+    """The hand-set crouch rests with heels and hands down on the male (the paper's default
+    experiment, unchanged); the female's shorter arms leave her hands up and she rolls
+    back, so her crouch is found for her, and says why."""
+    male = make_scene(load_config())
+    assert male.found_start is None
+    female = make_scene(load_config(skeleton="adult-female"))
+    assert "does not rest" in female.found_start["given_pose_rejected"]
+    tol = load_config().fitness.ground_tolerance
+    assert set(female.found_start["contacts_m"]) == {"heels", "hands"}
+    assert max(female.found_start["contacts_m"].values()) <= tol
 
 
 def test_an_unknown_task_or_a_task_with_foreign_keys_is_one_clear_error(tmp_path):

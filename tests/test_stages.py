@@ -17,13 +17,15 @@ from PIL import Image
 
 import skelevo
 from skelevo.cli import main
-from skelevo.config import PARTS, load_config, stage_config, with_overrides
+from skelevo.config import PARTS, PoseConfig, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.motion import open_run
 from skelevo.parts import resolve_parts
 from skelevo.skeleton import load_skeleton, skeleton_text
-from skelevo.stages import checkpoint_name, stage_index
+from skelevo.model import pose_qpos
+from skelevo.simulation import make_scene
+from skelevo.stages import checkpoint_name, settled_end, stage_index, stage_key_pose
 
 QUICK_SUPINE = """\
 task = "supine"
@@ -61,6 +63,7 @@ def test_the_supine_task_is_three_stages_each_a_whole_config():
     sit, crouch, stand = (stage_config(config, k) for k in range(3))
     assert sit.physics.static_time == 1.0 and sit.forces.propagation == "bone"
     assert crouch.forces.tau == 1.5 and crouch.fitness.goal.contacts == ["feet", "hands"]
+    assert crouch.poses.standing.posture == "crouch"  # the key pose is found for the body
     assert stand.fitness.goal is None and stand.physics.static_time == 5.0  # the paper's B1-B3, 5 s
     assert stand.forces.propagation == "descendants"  # what a stage does not set is the task's
 
@@ -72,7 +75,8 @@ def test_what_the_user_sets_applies_to_every_stage_over_what_a_stage_sets():
 
 def test_a_task_without_stages_reads_and_dumps_as_before():
     config = load_config()
-    assert config.stages == [] and "stages" not in config.model_dump() and "start" not in config.model_dump()
+    assert config.stages == [] and "stages" not in config.model_dump()
+    assert config.model_dump()["start"] == {"posture": "crouch", "seat": False, "keep_given": True}
 
 
 def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_hands(tmp_path):
@@ -97,8 +101,23 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
             '[[stages]]\nname = "up"\nkey_pose = { joints = { "L-Wing" = [1.0] } }\n',
             "bad.task.toml: stages[1].key_pose.joints (line 3): unknown joint",
         ),
+        (
+            '[[stages]]\nname = "up"\nkey_pose = { posture = "handstand" }\n',
+            "bad.task.toml: stages[1].key_pose.posture (line 3): unknown posture 'handstand'; postures are crouch",
+        ),
+        (
+            '[[stages]]\nname = "up"\nkey_pose = { posture = "crouch", joints = { "L-Knee" = [90.0] } }\n',
+            "bad.task.toml: stages[1].key_pose (line 3): give a posture (found for the body) or joint angles, not both",
+        ),
     ],
-    ids=["empty-stages", "unknown-contact-part", "head-above-stature", "unknown-key-pose-joint"],
+    ids=[
+        "empty-stages",
+        "unknown-contact-part",
+        "head-above-stature",
+        "unknown-key-pose-joint",
+        "unknown-key-posture",
+        "key-posture-and-joints",
+    ],
 )
 def test_a_bad_task_file_is_one_line_naming_file_and_key_exit_two(task, expected, tmp_path, capfd):
     path = tmp_path / "bad.task.toml"
@@ -107,6 +126,48 @@ def test_a_bad_task_file_is_one_line_naming_file_and_key_exit_two(task, expected
     err = capfd.readouterr().err
     assert status == 2 and err.count("\n") == 1 and expected in err, err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("task", ["floor-sit", "supine", "prone"])
+def test_the_shipped_crouch_stage_finds_its_key_pose_for_the_body_with_feet_and_hands_down(task):
+    """The crouch between sitting and standing names a posture, not angles: each body gets
+    the angles that put its goal's contacts down and rest there (a female's shorter arms
+    need other angles than a male's)."""
+    found = {}
+    for body in ("adult-male", "adult-female"):
+        config = load_config(task=task, skeleton=body)
+        k = [s.name for s in config.stages].index("crouch")
+        assert config.stages[k].key_pose.posture == "crouch" and not config.stages[k].key_pose.joints
+        scene = make_scene(stage_config(config, k))
+        record = scene.found_key_pose
+        assert set(record["contacts_m"]) == {"feet", "hands"}
+        assert max(record["contacts_m"].values()) <= stage_config(config, k).fitness.ground_tolerance
+        assert record["overlap_m"] <= 0.006
+        built = scene.built
+        expected = pose_qpos(built, scene.key_pose.joints, 0.0)[built.actuator_of_qpos]
+        assert np.array_equal(scene.standing_ctrl, expected)  # the tone's target is the found pose
+        found[body] = scene.key_pose.joints
+    assert found["adult-male"] != found["adult-female"]
+
+
+def test_a_stage_after_a_found_key_pose_starts_with_the_tone_holding_the_found_angles():
+    config = load_config(task="floor-sit")
+    with Evaluator(stage_config(config, 0), threads=1) as crouch:
+        start = settled_end(crouch, np.zeros(crouch.scene.plan.size))
+        assert start.key_pose == crouch.scene.key_pose and type(start.key_pose) is PoseConfig  # angles
+    assert stage_key_pose(config, 0) == start.key_pose
+
+
+def test_a_staged_run_records_the_key_pose_it_found(tmp_path):
+    run_dir = tmp_path / "run"
+    config = tmp_path / "c.toml"
+    config.write_text('task = "floor-sit"\nthreads = 1\n[evolution]\npopulation = 4\nmax_iterations = 1\n')
+    status = main(["run", "--config", str(config), "--out", str(run_dir), *AFTER_RUN_OFF])
+    assert status in (0, 1)  # one iteration may not learn the crouch: its record is written either way
+    crouch = json.loads((run_dir / "result.json").read_text())["stages"][0]
+    with Evaluator(stage_config(load_config(config), 0), threads=1) as evaluator:
+        assert crouch["key_pose"] == evaluator.scene.found_key_pose
+    assert crouch["key_pose"]["joints_deg"]["L-Knee"] == [135.0]  # the crouch: knees fully bent
 
 
 def test_the_papers_operators_seat_the_lying_skeletons_in_a_few_iterations(quick):
@@ -296,4 +357,5 @@ def test_a_stage_goal_scores_the_distance_to_each_region_and_the_height_of_each_
     crouch_goal.reader.pose(standing)
     hands = crouch_goal.reader.floor_gaps("hands").max()
     assert crouch_goal.reader.floor_gaps("feet").max() == pytest.approx(0, abs=1e-6)  # flat feet touch
-    assert contacts[0] == pytest.approx(hands - 0.03)  # only the hands hanging at the sides count
+    tol = stage_config(config, 1).fitness.ground_tolerance
+    assert contacts[0] == pytest.approx(hands - tol)  # only the hands hanging at the sides count

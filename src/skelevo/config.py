@@ -296,6 +296,29 @@ class PoseConfig(_Section):
     """Joint name -> angle of each of its dofs, degrees; joints not named stay at 0."""
 
 
+class KeyPoseConfig(PoseConfig):
+    """A stage's key pose (the tone's target): angles as a pose, or a posture found for
+    the body given (``skelevo.start_pose``, as a task's start), so that no angle is set
+    by hand for one body."""
+
+    posture: str | None = None
+    """A start_pose.POSTURES name: the key pose is the angles that put ``contacts`` down
+    from that posture and rest there, found for the body (then no joints are given)."""
+    contacts: list[PartName] | None = None
+    """With posture: the parts down in the found pose; left out: the stage goal's
+    contacts, else the posture's own."""
+
+    @model_validator(mode="after")
+    def _posture_or_joints(self) -> KeyPoseConfig:
+        if self.posture is not None and (self.joints or self.root_pitch):
+            raise ValueError("give a posture (found for the body) or joint angles, not both")
+        if self.contacts is not None and self.posture is None:
+            raise ValueError("contacts are for a posture found for the body: give a posture")
+        if self.contacts is not None and not self.contacts:
+            raise ValueError("expected at least one part (leave the key out for the stage goal's contacts)")
+        return self
+
+
 class PosesConfig(_Section):
     """§IV: the skeletons start lying, move to seated by a scripted motion, and the tone
     then pulls toward standing. ``seated`` is the start pose of every evaluation, whatever
@@ -315,7 +338,7 @@ class PosesConfig(_Section):
         },
     )
     """A deep floor sit leaning back on the hands (the shipped default; see docs/method.md)."""
-    standing: PoseConfig = PoseConfig()
+    standing: KeyPoseConfig = KeyPoseConfig()
     via: PoseConfig = PoseConfig()
     """The tone's intermediate target when ``tone.via_time`` > 0."""
     reach: Literal["script", "placed"] = "script"
@@ -392,8 +415,9 @@ class StageConfig(_Section):
     hold_time: PositiveFloat = 5.0
     """How long the goal must hold, static, s (this stage's physics.static_time; 5 s at the
     last stage, as the paper)."""
-    key_pose: PoseConfig = PoseConfig()
-    """The tone's target of this stage (root_pitch is ignored); default: standing."""
+    key_pose: KeyPoseConfig = KeyPoseConfig()
+    """The tone's target of this stage (root_pitch is ignored), or a posture found for the
+    body; default: standing."""
     goal: GoalConfig | None = None
     """Regions and floor contacts; None: the paper's B1-B3 (fitness.*_box)."""
     physics: dict[str, Any] = Field(default_factory=dict)
@@ -413,6 +437,11 @@ class StartConfig(_Section):
     pose: PoseConfig | None = None
     """Overrides the template's angles."""
     seat: bool = False
+    keep_given: bool = False
+    """Try ``poses.seated`` first, reached as ``poses.reach`` says: kept for a body on which
+    it passes what a found start must (contacts down, no bones overlapping, at rest); for
+    another body the start is found. A task's hand-set start thus stays the same to the
+    bit where it fits, and every other body gets its own."""
 
     @field_validator("contacts")
     @classmethod
@@ -600,7 +629,7 @@ def stage_config(config: Config, k: int) -> Config:
     stage = config.stages[k]
     data = config.model_dump()
     data.pop("stages", None)
-    key_pose = {"root_pitch": 0.0, "joints": dict(stage.key_pose.joints)}
+    key_pose = {"root_pitch": 0.0, **stage.key_pose.model_dump(exclude={"root_pitch"}, exclude_none=True)}
     own = {"physics": {"static_time": stage.hold_time}, "poses": {"standing": key_pose}, "fitness": {}}
     if stage.goal is not None:
         own["fitness"]["goal"] = stage.goal.model_dump(exclude_none=True)

@@ -17,6 +17,7 @@ found for the body given (``skelevo.start_pose.find_start_pose``) and put down d
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,6 +40,8 @@ class InitialPose:
     motion that comes before the settling is only needed to show the whole motion: see
     ``lying_to_seated``. found: the start found for a task's ``[start]``
     (``start_pose.FoundPose.record()``: its angles, contact heights, tries), else None.
+    key_pose: poses.standing as angles (found for the body when it names a posture:
+    ``key_pose``); found_key_pose: what was found then, else None.
     """
 
     settling: np.ndarray
@@ -47,6 +50,18 @@ class InitialPose:
     standing_ctrl: np.ndarray
     via_ctrl: np.ndarray
     found: dict | None = None
+    key_pose: PoseConfig = PoseConfig()
+    found_key_pose: dict | None = None
+
+
+def key_pose(built: BuiltModel, config: Config) -> tuple[PoseConfig, dict | None]:
+    """Returns ``poses.standing`` (a stage's key pose) as angles, found for this body when
+    it names a posture (``start_pose.found_key_pose``), and what was found (else None)."""
+    if config.poses.standing.posture is None:
+        return config.poses.standing, None
+    from skelevo.start_pose import found_key_pose  # it settles poses the way this module does
+
+    return found_key_pose(built, config, config.poses.standing)
 
 
 def checked_pose(built: BuiltModel, pose: PoseConfig, key: str) -> np.ndarray:
@@ -76,7 +91,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
     poses, found = config.poses, None
-    if config.start is not None:  # the start pose is found for this body, then settled as a placed poses.seated
+    if config.start is not None and not config.start.keep_given:  # found for this body, settled as a placed poses.seated
         from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
 
         start = config.start
@@ -87,7 +102,8 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         poses, found = poses.model_copy(update={"seated": pose.pose, "reach": "placed"}), pose.record()
     checked_pose(built, poses.lying, "poses.lying")  # validated; the script interpolates its angles
     seated = checked_pose(built, poses.seated, "poses.seated")
-    standing = checked_pose(built, poses.standing, "poses.standing")
+    standing_pose, found_key = key_pose(built, config)
+    standing = checked_pose(built, standing_pose, "poses.standing")
     via = checked_pose(built, poses.via, "poses.via")
     seated_ctrl = seated[built.actuator_of_qpos]
     standing_ctrl = standing[built.actuator_of_qpos]
@@ -106,6 +122,15 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     data.time = 0.0
     state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    if config.start is not None and config.start.keep_given:
+        from skelevo.start_pose import given_start_rests
+
+        start = config.start
+        why = given_start_rests(built, config, start.posture, start.contacts, state, seated_ctrl, settling[0])
+        if why is not None:  # not this body's: found for it instead
+            found_config = config.model_copy(update={"start": start.model_copy(update={"keep_given": False})})
+            initial = make_initial_pose(built, found_config)
+            return dataclasses.replace(initial, found={**initial.found, "given_pose_rejected": why})
     return InitialPose(
         settling=np.array(settling),
         seated_state=state,
@@ -113,6 +138,8 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         standing_ctrl=standing_ctrl,
         via_ctrl=via[built.actuator_of_qpos],
         found=found,
+        key_pose=standing_pose,
+        found_key_pose=found_key,
     )
 
 

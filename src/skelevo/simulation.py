@@ -24,7 +24,7 @@ import numpy as np
 
 from skelevo.config import Config, PoseConfig
 from skelevo.impulses import ImpulsePlan, make_plan
-from skelevo.initial_pose import checked_pose, lying_to_seated, make_initial_pose
+from skelevo.initial_pose import checked_pose, key_pose, lying_to_seated, make_initial_pose
 from skelevo.model import BuiltModel, build_model, seat_under_hips
 from skelevo.skeleton import load_skeleton
 
@@ -46,6 +46,8 @@ class Scene:
     settling: np.ndarray  # (frames x nq) the seated pose settling before time 0
     chained: bool = False  # a stage after the first: it starts where the previous one ended
     found_start: dict | None = None  # the start found for a task's [start] (FoundPose.record()), else None
+    key_pose: PoseConfig = PoseConfig()  # poses.standing as angles: the tone's target (a stage's key pose)
+    found_key_pose: dict | None = None  # what was found for it when it names a posture, else None
 
     @cached_property
     def script(self) -> np.ndarray:
@@ -265,13 +267,17 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
         built = build_model(skeleton, config.physics, config.tone, props=(seat,))
     plan = make_plan(skeleton, config.forces, config.physics.timestep)
     if start is not None:
-        standing = checked_pose(built, config.poses.standing, "poses.standing")[built.actuator_of_qpos]
+        standing_pose, found_key = key_pose(built, config)
+        standing = checked_pose(built, standing_pose, "poses.standing")[built.actuator_of_qpos]
         via = checked_pose(built, config.poses.via, "poses.via")[built.actuator_of_qpos]
         ctrl = checked_pose(built, start.key_pose, "the previous stage's key_pose")[built.actuator_of_qpos]
         state = np.array(start.state, dtype=float)
         state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
         settling = np.empty((0, built.model.nq))
-        return Scene(built, plan, config, state, ctrl, standing, via, settling, chained=True)
+        return Scene(
+            built, plan, config, state, ctrl, standing, via, settling, chained=True,
+            key_pose=standing_pose, found_key_pose=found_key,
+        )
     initial = make_initial_pose(built, config)
     return Scene(
         built=built,
@@ -283,4 +289,6 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
         via_ctrl=initial.via_ctrl,
         settling=initial.settling,
         found_start=initial.found,
+        key_pose=initial.key_pose,
+        found_key_pose=initial.found_key_pose,
     )

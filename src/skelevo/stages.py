@@ -27,17 +27,18 @@ import numpy as np
 
 from skelevo import rundir
 from skelevo.checkpoint import load_checkpoint, save_checkpoint, saved_iteration
-from skelevo.config import Config, line_of, stage_config
+from skelevo.config import Config, PoseConfig, line_of, stage_config
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.evolution import EvolutionResult, evolve, replay
-from skelevo.initial_pose import checked_pose
+from skelevo.initial_pose import checked_pose, key_pose
 from skelevo.model import build_model
 from skelevo.optimizers import Iteration, make_optimizer
 from skelevo.record import StageRecord
 from skelevo.results import machine_info, outcome_record, resumed_timings, write_npy
 from skelevo.simulation import Scene, StageStart
 from skelevo.skeleton import load_skeleton
+from skelevo.start_pose import POSTURES
 from skelevo.tasks import load_task
 
 
@@ -70,7 +71,13 @@ def check_stages(config: Config) -> list[Config]:
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
     for k, stage in enumerate(config.stages):
         try:
-            checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+            if stage.key_pose.posture is None:
+                checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
+            elif stage.key_pose.posture not in POSTURES:
+                known = ", ".join(POSTURES)
+                raise ConfigError(
+                    f"stages[{k + 1}].key_pose.posture: unknown posture {stage.key_pose.posture!r}; postures are {known}"
+                )
         except ConfigError as exc:
             raise ConfigError(_in_task_file(config, k, str(exc))) from None
         if configs[k].evolution.population != config.evolution.population:
@@ -78,6 +85,14 @@ def check_stages(config: Config) -> list[Config]:
         if configs[k].forces.active_bones == "auto":
             raise ConfigError(f'stages[{k + 1}].forces.active_bones: "auto" is not available for staged tasks')
     return configs
+
+
+def stage_key_pose(config: Config, k: int) -> PoseConfig:
+    """Returns stage k's (0-based) key pose as angles: found for the body when it names a
+    posture (the same as the stage's scene finds)."""
+    stage_cfg = stage_config(config, k)
+    built = build_model(load_skeleton(stage_cfg.skeleton), stage_cfg.physics, stage_cfg.tone)
+    return key_pose(built, stage_cfg)[0]
 
 
 def _in_task_file(config: Config, k: int, message: str) -> str:
@@ -90,20 +105,21 @@ def _in_task_file(config: Config, k: int, message: str) -> str:
     return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
 
 
-def next_start(evaluator: Evaluator, result: EvolutionResult, key_pose) -> StageStart:
+def next_start(evaluator: Evaluator, result: EvolutionResult) -> StageStart:
     """Returns where the next stage starts: the settled end of the best skeleton of this
     stage's last iteration (simulated once more: the simulation is deterministic)."""
     last = result.history[-1]
-    return settled_end(evaluator, last.forces[last.best], key_pose)
+    return settled_end(evaluator, last.forces[last.best])
 
 
-def settled_end(evaluator: Evaluator, genome: np.ndarray, key_pose) -> StageStart:
+def settled_end(evaluator: Evaluator, genome: np.ndarray) -> StageStart:
     """Returns the end of one genome's motion (n_genes,) as the start of the next stage,
-    its time set to 0, with the tone holding ``key_pose``."""
+    its time set to 0, with the tone holding this stage's key pose (as angles: found for
+    the body when it names a posture)."""
     _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.asarray(genome)[None])
     state = outcome.final_state[0].copy()
     state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
-    return StageStart(state, key_pose)
+    return StageStart(state, evaluator.scene.key_pose)
 
 
 def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
@@ -200,7 +216,7 @@ def _run_stage(
             on_row(row)
         result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         last = k + 1 == len(config.stages)
-        following = next_start(evaluator, result, config.stages[k].key_pose) if result.success and not last else None
+        following = next_start(evaluator, result) if result.success and not last else None
         spent = timings()
     run = StageRun(
         config.stages[k].name,
@@ -239,6 +255,7 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
                 "diverged_evaluations": result.diverged,
                 "active_bones": run.active_bones,
                 "start_state": start_file(k),
+                **({"key_pose": run.scene.found_key_pose} if run.scene.found_key_pose is not None else {}),
                 **outcome_record(result),
             }
         )
@@ -281,7 +298,7 @@ def chained_starts(
             forces = stage.best.forces
             if forces.shape != (evaluator.scene.plan.size,):
                 raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
-            start = settled_end(evaluator, forces, config.stages[k].key_pose)
+            start = settled_end(evaluator, forces)
         if run_dir is not None:
             path = Path(run_dir) / start_file(k + 1)
             rundir.check_stored_state(path, start.state, f"the start of stage {k + 2}", "cannot replay")
@@ -304,9 +321,9 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
         except (OSError, ValueError):
             reached = f"did the run reach stage {k + 1}?"
             raise ConfigError(f"cannot read {start_file(k)} ({reached})", field="from_dir", value=from_dir) from None
-        start = StageStart(state, config.stages[k - 1].key_pose)
+        start = StageStart(state, stage_key_pose(config, k - 1))
     else:
         for j in range(k):
             with Evaluator(stage_config(config, j), threads=threads, start=start) as evaluator:
-                start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size), config.stages[j].key_pose)
+                start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size))
     return Evaluator(stage_config(config, k), threads=threads, start=start)

@@ -38,7 +38,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from skelevo.config import PARTS, Config, PoseConfig
+from skelevo.config import PARTS, Config, KeyPoseConfig, PoseConfig
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, pose_qpos
 from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts, trunk_bones
@@ -542,16 +542,65 @@ def find_start_pose(
     seat: bool = False,
 ) -> FoundPose:
     """Returns joint angles of ``posture`` (a ``POSTURES`` name, or a pose to start from
-    whose joints left out are 0)
-    that put every part of ``contacts`` (default: the posture's ``CONTACTS``) on the
-    floor, overlap no bones and rest statically after settling; raises ConfigError naming
-    ``start.contacts`` when none is found.
+    whose joints left out are 0) that put every part of ``contacts`` (default: the
+    posture's ``CONTACTS``) on the floor, overlap no bones and rest statically after
+    settling; raises ConfigError naming ``start.contacts`` when none is found.
 
     ``built`` is the body's model (its tone from ``config.tone``); ``config`` gives
     ``physics.static_speed``, ``poses.settle_time`` and ``fitness.ground_tolerance``.
     ``seat``: the buttocks rest on a seat, not the floor (not searched yet: a chair's
-    start is its ``poses.seated``).
+    start is its ``poses.seated``). Found once per process for the same body, physics,
+    tone and request (the search is deterministic; a run builds its scene several times).
     """
+    key = (
+        built.skeleton,
+        built.model.ngeom,  # a prop (a seat) changes the scene
+        config.physics.model_dump_json(),
+        config.tone.model_dump_json(),
+        config.poses.settle_time,
+        config.fitness.ground_tolerance,
+        posture if isinstance(posture, str) else posture.model_dump_json(),
+        None if contacts is None else tuple(contacts),
+        seat,
+    )
+    if key not in _FOUND:
+        if len(_FOUND) >= 32:
+            _FOUND.clear()
+        _FOUND[key] = _find_start_pose(built, config, posture, contacts, seat)
+    return _FOUND[key]
+
+
+_FOUND: dict[tuple, FoundPose] = {}
+
+
+def found_key_pose(built: BuiltModel, config: Config, pose: KeyPoseConfig) -> tuple[PoseConfig, dict | None]:
+    """Returns a stage's key pose (``poses.standing`` of its config) as angles, and, when
+    it names a posture, what was found for this body (``FoundPose.record()``; else None).
+
+    The found pose puts ``pose.contacts`` down (default: the stage goal's contacts, else
+    the posture's own) and rests there under the stage's tone, as a task's start does;
+    ConfigError naming ``key_pose`` when the posture is unknown or cannot be put down."""
+    if pose.posture is None:
+        return pose, None
+    if pose.posture not in POSTURES:
+        raise ConfigError(f"key_pose.posture: unknown posture {pose.posture!r}; postures are {', '.join(POSTURES)}")
+    goal = config.fitness.goal
+    contacts = pose.contacts or (list(goal.contacts) if goal is not None and goal.contacts else None)
+    try:
+        found = find_start_pose(built, config, pose.posture, contacts)
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace("start.contacts:", "key_pose:", 1)) from None
+    return PoseConfig(joints=found.pose.joints), found.record()
+
+
+def _find_start_pose(
+    built: BuiltModel,
+    config: Config,
+    posture: str | PoseConfig,
+    contacts: list[str] | tuple[str, ...] | None = None,
+    seat: bool = False,
+) -> FoundPose:
+    """``find_start_pose``, searched."""
     if seat:
         raise ConfigError(
             "start.seat: the start-pose finder does not place a seat yet; give the chair's pose as poses.seated"
@@ -624,9 +673,27 @@ def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarr
     data.time = 0.0
     settled_state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    rest = _at_rest(search, config, data, settled_state, first)
+    return rest if isinstance(rest, str) else (settled_state, *rest)
+
+
+def _at_rest(
+    search: _Search,
+    config: Config,
+    data: mujoco.MjData,
+    settled_state: np.ndarray,
+    first_quat: np.ndarray,
+    overlap_matters: bool = True,
+) -> tuple[dict[str, float], float] | str:
+    """Returns (height per part, overlap as ``_Search.overlap``) of a settled state (data,
+    at settled_state, its ctrl the tone's targets) if it rests there, or a sentence saying
+    why not: held by the tone for CHECK_TIME more, the root never moves as fast as
+    physics.static_speed nor drifts (a slow topple starts slowly); no bones overlap; the
+    trunk turned at most MAX_ROLL from first_quat (the root's orientation when the
+    settling began); every part within fitness.ground_tolerance of the floor. data ends
+    at settled_state. overlap_matters False: overlapping bones are measured, not refused."""
+    model = search.model
     settled_root = data.qpos[:3].copy()
-    # The settled state must stay at rest: held by the tone for CHECK_TIME more, the root
-    # never moves as fast as physics.static_speed nor drifts (a slow topple starts slowly).
     speed = float(np.abs(data.qvel[:6]).max())  # the root's, m/s and rad/s
     for _ in range(int(round(CHECK_TIME / model.opt.timestep))):
         mujoco.mj_step(model, data)
@@ -634,7 +701,7 @@ def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarr
     drift = float(np.linalg.norm(data.qpos[:3] - settled_root))
     mujoco.mj_setState(model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data)
-    roll = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(first, data.qpos[3:7]))))))
+    roll = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(first_quat, data.qpos[3:7]))))))
     reached: dict[str, float] = {}
     for item in search.items:
         part = item.label.split("[")[0]
@@ -650,11 +717,43 @@ def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarr
             f"the pose does not rest (root speed up to {speed:.3f}, drift {drift:.3f} m "
             f"in {CHECK_TIME:g} s after settling)"
         )
-    if overlap > OVERLAP_SLACK:
+    if overlap > OVERLAP_SLACK and overlap_matters:
         return f"bones overlap by {overlap + OVERLAP_TOLERANCE:.3f} m after settling"
     if roll > MAX_ROLL:
         return f"the body rolls {roll:.0f} degrees while settling"
     if lifted:
         part, h = max(lifted.items(), key=lambda kv: kv[1])
         return f"{part} lift {h:.3f} m off the floor while settling"
-    return settled_state, reached, overlap
+    return reached, overlap
+
+
+def given_start_rests(
+    built: BuiltModel,
+    config: Config,
+    posture: str,
+    contacts: list[str] | tuple[str, ...] | None,
+    settled_state: np.ndarray,
+    ctrl: np.ndarray,
+    first_qpos: np.ndarray,
+) -> str | None:
+    """Returns None when a task's given start (``poses.seated``, settled as
+    ``initial_pose.make_initial_pose`` does: ``settled_state``, the tone at ``ctrl``, the
+    settling begun at ``first_qpos``) passes what a found start must: ``contacts``
+    (default: the posture's) down, no bones overlapping beyond the posture's allowance,
+    at rest; else a sentence saying why not (the start is then found for the body).
+
+    Overlapping bones do not reject a given start: the task's author chose it (the
+    default crouch presses the chest 6.7 cm into the thighs, 1.2 cm more than a found
+    crouch may), and ``skelevo.realism`` reports it; a pose that is not the body's shows
+    as parts off the floor or a body that rolls away."""
+    contacts = list(contacts) if contacts is not None else list(CONTACTS[posture])
+    parts = BodyParts(built)
+    search = _Search(
+        parts, parts.posture(posture), contacts, FREE_ANGLES, 0.0, 0.0, 0.0, POSTURES[posture].get("trunk_on_legs", 0.0)
+    )
+    data = mujoco.MjData(search.model)
+    mujoco.mj_setState(search.model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(search.model, data)
+    rest = _at_rest(search, config, data, settled_state, first_qpos[3:7], overlap_matters=False)
+    return rest if isinstance(rest, str) else None
