@@ -88,3 +88,21 @@ def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_
     assert one["realism"] == plain["best"]["realism"]
     assert res["summary"]["rise_duration_s"]["median"] == one["realism"]["rise_duration_s"]
     assert "people" in markdown and markdown == table == record["markdown"]
+
+
+def test_bodies_runs_the_task_on_every_body_of_the_sweep_across_sex_stature_and_mass(tmp_path, capsys):
+    quick = tmp_path / "quick.toml"
+    quick.write_text("[evolution]\npopulation = 4\nmax_iterations = 2\n")
+    record, table, markdown = _bench(tmp_path, capsys, "bodies", "--config", str(quick), "--seeds", "0:1")
+    rows = record["results"]["bodies"]
+    assert [r["skeleton"] for r in rows[:2]] == ["adult-male", "adult-male-neck"]
+    generated = bench.SWEEP_GENERATED
+    assert len(rows) == 2 + len(generated) >= 8
+    assert {sex for sex, _, _ in generated} == {"female", "male"}
+    assert min(s for _, s, _ in generated) == 1.50 and max(s for _, s, _ in generated) == 2.00
+    assert min(m for _, _, m in generated) == 45.0 and max(m for _, _, m in generated) == 120.0
+    for row in rows:
+        assert row["runs"] == 1 and row["successes"] + len(row["failed_seeds"]) == 1
+        assert all(it["max"] <= 2 for it in row["stage_iterations"].values())
+        assert row["skeleton"] in markdown
+    assert markdown == table and "Task `crouch`" in markdown

@@ -20,11 +20,11 @@ from skelevo.cli import main
 from skelevo.config import PARTS, PoseConfig, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
+from skelevo.model import pose_qpos
 from skelevo.motion import open_run
 from skelevo.parts import resolve_parts
-from skelevo.skeleton import load_skeleton, skeleton_text
-from skelevo.model import pose_qpos
 from skelevo.simulation import make_scene
+from skelevo.skeleton import load_skeleton, skeleton_text
 from skelevo.stages import checkpoint_name, settled_end, stage_index, stage_key_pose
 
 QUICK_SUPINE = """\

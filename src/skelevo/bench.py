@@ -204,6 +204,88 @@ def reproduce_markdown(res: dict) -> str:
     return _table(("", "skelevo", "paper"), rows)
 
 
+# --- bodies --------------------------------------------------------------------------
+
+# The benchmark's sweep of bodies (issue 11, "any body"): the shipped default and its
+# neck variant, and six generated bodies spanning sex, stature 1.50-2.00 m and mass
+# 45-120 kg (light and heavy for their height, the tall-thin and the short-light ends).
+SWEEP_SHIPPED = ("adult-male", "adult-male-neck")
+SWEEP_GENERATED = (
+    ("female", 1.50, 45.0),
+    ("female", 1.70, 65.0),
+    ("female", 1.80, 95.0),
+    ("male", 1.65, 60.0),
+    ("male", 1.90, 70.0),
+    ("male", 2.00, 120.0),
+)
+
+
+def sweep_skeletons(directory: Path) -> list[str]:
+    """Returns the sweep's skeletons (shipped names, then generated files written into
+    ``directory`` as NAME.skeleton.toml), in the sweep's order."""
+    from skelevo.anthropometry import generate, to_toml
+
+    names = list(SWEEP_SHIPPED)
+    for sex, stature, mass in SWEEP_GENERATED:
+        name = f"{sex}-{stature:g}m-{mass:g}kg"
+        path = Path(directory) / f"{name}.skeleton.toml"
+        path.write_text(to_toml(generate(stature, mass, sex, name=name)))
+        names.append(str(path))
+    return names
+
+
+def body_row(skeleton: str, res: dict) -> dict:
+    """Returns one body's line of the bodies suite from its reproduce results: success
+    count, per stage the median and max iterations over the runs that got through it, and
+    the whole task's median evaluations and wall time."""
+    runs = res["per_run"]
+    stages: dict[str, list[int]] = {}
+    for run in runs:
+        for stage in run.get("stages", [{"name": "rise", **run}]):
+            if stage["success"]:
+                stages.setdefault(stage["name"], []).append(stage["iterations"])
+    won = [r for r in runs if r["success"]]
+    return {
+        "skeleton": Path(skeleton).name.removesuffix(".skeleton.toml"),
+        "runs": len(runs),
+        "successes": len(won),
+        "stage_iterations": {
+            name: {"median": float(np.median(its)), "max": int(max(its)), "runs": len(its)}
+            for name, its in stages.items()
+        },
+        "evaluations_median": float(np.median([r["evaluations"] for r in won])) if won else None,
+        "wall_s_median": float(np.median([r["wall_s"] for r in runs])),
+        "failed_seeds": [r["seed"] for r in runs if not r["success"]],
+    }
+
+
+def bodies_markdown(task: str, rows: list[dict]) -> str:
+    header = (
+        "body",
+        "succeed",
+        "iterations per stage: median (max)",
+        "evaluations, median",
+        "wall, median",
+        "failed seeds",
+    )
+    lines = []
+    for row in rows:
+        per_stage = ", ".join(
+            f"{name} {_fmt(it['median'], 1)} ({it['max']})" for name, it in row["stage_iterations"].items()
+        )
+        lines.append(
+            (
+                row["skeleton"],
+                f"{row['successes']}/{row['runs']}",
+                per_stage or "-",
+                _fmt(row["evaluations_median"]),
+                f"{row['wall_s_median']:.1f} s",
+                ", ".join(map(str, row["failed_seeds"])) or "-",
+            )
+        )
+    return f"Task `{task}`:\n\n" + _table(header, lines)
+
+
 # --- realism -------------------------------------------------------------------------
 
 # Human figures to hold the measures against (../shared/reference/human-motion-norms.md).

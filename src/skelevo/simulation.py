@@ -275,8 +275,17 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
         state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
         settling = np.empty((0, built.model.nq))
         return Scene(
-            built, plan, config, state, ctrl, standing, via, settling, chained=True,
-            key_pose=standing_pose, found_key_pose=found_key,
+            built,
+            plan,
+            config,
+            state,
+            ctrl,
+            standing,
+            via,
+            settling,
+            chained=True,
+            key_pose=standing_pose,
+            found_key_pose=found_key,
         )
     initial = make_initial_pose(built, config)
     return Scene(

@@ -74,10 +74,9 @@ def check_stages(config: Config) -> list[Config]:
             if stage.key_pose.posture is None:
                 checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
             elif stage.key_pose.posture not in POSTURES:
-                known = ", ".join(POSTURES)
-                raise ConfigError(
-                    f"stages[{k + 1}].key_pose.posture: unknown posture {stage.key_pose.posture!r}; postures are {known}"
-                )
+                posture, known = stage.key_pose.posture, ", ".join(POSTURES)
+                key = f"stages[{k + 1}].key_pose.posture"
+                raise ConfigError(f"{key}: unknown posture {posture!r}; postures are {known}")
         except ConfigError as exc:
             raise ConfigError(_in_task_file(config, k, str(exc))) from None
         if configs[k].evolution.population != config.evolution.population:

@@ -13,7 +13,7 @@ from pathlib import Path
 from skelevo.cli import options
 from skelevo.errors import ConfigError
 
-SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run", "realism")  # see skelevo.bench
+SUITES = ("reproduce", "difficulty", "throughput", "scaling", "run", "realism", "bodies")  # see skelevo.bench
 EXIT_OK = 0
 
 
@@ -31,12 +31,14 @@ def _seed_range(text: str) -> range:
 def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
     bench = sub.add_parser(
         "bench",
-        help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run, realism",
+        help="benchmarks: reproduce the paper, difficulty, throughput, scaling, run, realism, bodies",
         parents=[parents["experiment"], parents["optimizer"], parents["threads_default_cores"], parents["ray"]],
     )
     bench.add_argument("suite", choices=SUITES, metavar="SUITE", help=", ".join(SUITES))
-    bench.add_argument("--runs", type=options.count, help="reproduce, realism: independent runs (default 100 and 20)")
-    bench.add_argument("--seeds", type=_seed_range, help="reproduce, realism: seeds A:B (A, A+1, ..., B-1)")
+    bench.add_argument(
+        "--runs", type=options.count, help="reproduce, realism, bodies: independent runs (default 100, 20, 10)"
+    )
+    bench.add_argument("--seeds", type=_seed_range, help="reproduce, realism, bodies: seeds A:B (A, A+1, ..., B-1)")
     bench.add_argument("--samples", type=options.count, default=1000, help="difficulty: random vectors (default 1000)")
     bench.add_argument("--seed", type=options.non_negative_int, default=0, help="difficulty, throughput: seed")
     bench.add_argument("--population", type=options.count, default=20, help="throughput: genomes per evaluation")
@@ -98,6 +100,18 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
         seeds = list(args.seeds if args.seeds is not None else range(args.runs if args.runs is not None else 20))
         results = bench.realism(config, seeds, threads, _progress)
         table = bench.realism_markdown(results)
+    elif args.suite == "bodies":  # the task on every body of the sweep (bench.SWEEP_*), --skeleton ignored
+        import tempfile
+
+        seeds = list(args.seeds if args.seeds is not None else range(args.runs if args.runs is not None else 10))
+        rows = []
+        with tempfile.TemporaryDirectory() as directory:
+            for skeleton in bench.sweep_skeletons(Path(directory)):
+                print(f"skelevo: {Path(skeleton).name}", file=sys.stderr, flush=True)
+                body = experiment.load_config(args.config, task=args.task, skeleton=skeleton, **overrides)
+                rows.append(bench.body_row(skeleton, bench.reproduce(body, seeds, threads, _progress)))
+        results = {"task": config.task, "bodies": rows}
+        table = bench.bodies_markdown(config.task, rows)
     elif args.suite == "difficulty":
         results = bench.difficulty(config, args.samples, args.seed, threads)
         table = bench.difficulty_markdown(results)
