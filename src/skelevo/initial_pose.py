@@ -91,9 +91,9 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     """Returns the settled seated state every evaluation starts from, and the tone targets."""
     model = built.model
     poses, found = config.poses, None
-    if (
-        config.start is not None and not config.start.keep_given
-    ):  # found for this body, settled as a placed poses.seated
+    # A [start] is found for this body, then settled as a placed poses.seated (with
+    # keep_given, only where the given poses.seated does not rest on this body: below).
+    if config.start is not None and not config.start.keep_given:
         from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
 
         start = config.start
