@@ -725,6 +725,8 @@ def load_config(
     common, for_skeleton = task_overrides(task_document, names["skeleton"])
     config = with_overrides(config, common, task_source, task_text)
     config = with_overrides(config, for_skeleton, f"{task_source} [skeleton.{skeleton_key(names['skeleton'])}]")
+    if "start" in data:  # a file's [start] replaces the task's whole (its keys describe another start)
+        config = config.model_copy(update={"start": None})
     config = with_overrides(config, data, source, text)  # unset keys keep the default's
     return with_overrides(config, names, "command line")
 

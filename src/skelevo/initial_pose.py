@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from skelevo.config import Config, PoseConfig, line_of
+from skelevo.config import Config, PoseConfig, StartConfig, line_of
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, pose_qpos
 from skelevo.tasks import load_task
@@ -150,8 +150,10 @@ def _in_task_file(config: Config, error: ConfigError) -> ConfigError:
     its key, when the task file sets ``[start]`` (not a config file)."""
     document, source, text = load_task(config.task)
     key, rest = error.message.split(": ", 1)
-    if "start" not in document or not key.startswith("start"):
+    if not key.startswith("start") or "start" not in document:
         return error
+    if StartConfig.model_validate(document["start"]) != config.start:
+        return error  # a config file's [start], not the task's
     loc = tuple(key.split(".")[:2])  # start.pose.joints.X: the line of start.pose
     return ConfigError(f"{source}: {key}{line_of(text, loc)}: {rest}", located=True)
 
@@ -161,7 +163,7 @@ def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
     physics timestep over ``poses.script_time``, resting on the floor. (About 0.8 s of
     Python for the default: computed only when a motion is shown, not for evaluation.)"""
     poses, h = config.poses, built.model.opt.timestep
-    if poses.reach != "script" or config.start is not None:  # the start pose is placed: no motion before the settling
+    if poses.reach != "script":  # the start pose is placed: no motion before the settling
         return np.empty((0, built.model.nq))
     frames = max(2, int(round(poses.script_time / h)))
     script = []

@@ -53,7 +53,7 @@ class Scene:
     def script(self) -> np.ndarray:
         """Returns the motion before time 0: scripted lying-to-seated, then the settling,
         (frames x nq) qpos at the physics timestep; nothing for a chained stage."""
-        if self.chained:
+        if self.chained or self.found_start is not None:  # a found start is placed: nothing scripted before
             return self.settling
         return np.vstack([lying_to_seated(self.built, self.config), self.settling])
 
