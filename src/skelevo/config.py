@@ -154,6 +154,12 @@ class PhysicsConfig(_Section):
     """Simulated time per batched native call between settling checks, s. Part of the
     simulation's definition: the solver restarts cold at every chunk (so a genome's motion
     never depends on its batch or thread), so another chunk_time gives other numbers."""
+    self_collision: bool = False
+    """If true, the bones collide with each other, not only with the floor and props:
+    every pair of bones not joined by a joint, except those a box-and-capsule body cannot
+    keep apart (``model.self_collision_pairs``). On in the tasks whose start is found
+    (floor-sit, supine, prone); off by default, for the paper's crouch, whose shipped
+    start presses the chest into the thighs (docs/method.md, "Solid bodies")."""
 
 
 class ToneConfig(_Section):

@@ -2,8 +2,10 @@
 
 Every bone is a body with explicit mass and inertia (de Leva, not geometry x density);
 every hinge dof carries a position servo, the body's tone, whose torque is bounded by
-the skeleton's strength. Bodies collide with the floor and the props (a seat) only, never
-with each other or with other skeletons: each skeleton is simulated in its own MjData.
+the skeleton's strength. Bodies collide with the floor and the props (a seat), never with
+other skeletons (each skeleton is simulated in its own MjData), and with each other only
+if ``physics.self_collision`` is on: then every geom pair of ``self_collision_pairs`` is
+a MuJoCo contact pair.
 
 Sensors (read in the fitness function, one row per simulation step):
 ``com`` (3, whole-body centre of mass), ``hips`` (3 per hip bone), ``head`` (3),
@@ -23,7 +25,7 @@ from skelevo.errors import ConfigError
 from skelevo.skeleton import Skeleton
 
 FLOOR_GROUP = 1  # contype bit of the floor
-BODY_GROUP = 2  # contype bit of the skeleton's geoms: collide with the floor only
+BODY_GROUP = 2  # contype bit of the skeleton's geoms: collide with the floor only (bone on bone: explicit pairs)
 
 
 @dataclass(frozen=True)
@@ -128,8 +130,9 @@ def build_model(
                 hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
                 hinge.armature = 0.01
                 hinge.damping = [0.5, 0.0, 0.0]
-        for g in bone.geoms:
+        for k, g in enumerate(bone.geoms):
             geom = body.add_geom()
+            geom.name = f"{bone.name}:geom{k}"  # a name for the contact pairs; no effect on the physics
             geom.type = {
                 "box": mujoco.mjtGeom.mjGEOM_BOX,
                 "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -191,6 +194,13 @@ def build_model(
             act.forcerange = [-dof.strength[0], dof.strength[1]]
 
     model = spec.compile()
+    if physics.self_collision:  # the pairs depend on the standing pose, so on the compiled model
+        for g1, g2 in self_collision_pairs(model)[0]:
+            pair = spec.add_pair()
+            pair.geomname1, pair.geomname2 = model.geom(g1).name, model.geom(g2).name
+            pair.condim = 3
+            pair.friction = [physics.friction, physics.friction, 0.005, 0.0001, 0.0001]
+        model = spec.compile()
 
     hinge_qpos: dict[str, list[int]] = {}
     for joint in skeleton.joints:
@@ -276,3 +286,45 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
         return pos[2] - abs(mat[2, 2]) * size[1] - size[0]
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
     return float((pos + corners @ mat.T)[:, 2].min())
+
+
+def self_collision_pairs(model: mujoco.MjModel) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Returns (colliding, excluded) geom pairs (geom ids, ascending) of the bones that can
+    press into each other, derived from the skeleton's tree and its standing pose alone.
+
+    A bone without a joint (a clavicle on the chest, a hip bone on the pelvis) moves with
+    its parent: one rigid group (MuJoCo's ``body_weldid``). Left out altogether are the
+    geoms of one group and of two groups joined by one joint (MuJoCo's own rule for bodies
+    it never lets collide): their shapes meet at the joint by construction (the pelvis box
+    and the thigh capsules at the hip, the upper arm and the chest at the shoulder).
+    Every other pair of bones is a candidate; excluded of them, and listed by the realism
+    measure, are
+
+    - the pairs of two groups joined to the same group (siblings: the belly box and both
+      thighs on the pelvis, the head and both upper arms on the chest, the two thighs):
+      their joints sit on one rigid box, so their shapes meet at its corners as the joints
+      flex (the belly box's lower front edge reaches the tops of the thighs at 105 degrees
+      of hip flexion, where a person's belly and groin give; with it the found floor-sit
+      cannot crouch: 0 of 50 random vectors reach the crouch, 8 of 50 without it);
+    - the pairs that interpenetrate in the standing reference pose (``qpos0``): the boxes
+      and capsules of a standing body cannot avoid them (on the shipped bodies the hanging
+      hands and forearms against the thighs and hip bones), and a contact there would push
+      the arms out of the pose every task ends in.
+
+    ``realism.overlap_pairs`` measures the colliding pairs and lists the excluded ones;
+    ``start_pose`` allows every candidate pair its standing overlap.
+    """
+    weld, parent = model.body_weldid, model.body_parentid
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # qpos0: the standing reference pose
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+    colliding, excluded = [], []
+    for i, a in enumerate(geoms):
+        for b in geoms[i + 1 :]:
+            wa, wb = weld[model.geom_bodyid[a]], weld[model.geom_bodyid[b]]
+            if wa == wb or weld[parent[wa]] == wb or weld[parent[wb]] == wa:
+                continue
+            siblings = weld[parent[wa]] == weld[parent[wb]]
+            standing = mujoco.mj_geomDistance(model, data, a, b, 0.05, None)
+            (excluded if siblings or standing < 0 else colliding).append((a, b))
+    return colliding, excluded

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 import mujoco
 import numpy as np
 
+from skelevo.model import self_collision_pairs
 from skelevo.simulation import Scene
 
 ON_FLOOR = 0.02  # m: a sole corner this close to the floor is on it (issue 13)
@@ -73,39 +74,12 @@ def _rounded(value):
     return value
 
 
-def _rigid_groups(scene: Scene) -> dict[int, int]:
-    """Returns, per MuJoCo body id, the id of the body its rigid group hangs from: a body
-    without joints belongs to its parent's group."""
-    model = scene.model
-    group = {}
-    for body in range(1, model.nbody):
-        root = body
-        while model.body_jntnum[root] == 0 and model.body_parentid[root] != 0:
-            root = model.body_parentid[root]
-        group[body] = root
-    return group
-
-
 def overlap_pairs(scene: Scene) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
-    """Returns (checked, excluded) geom pairs: geoms of bones in different rigid groups that
-    are not joined by a joint; excluded are those already interpenetrating when standing."""
-    model = scene.model
-    group = _rigid_groups(scene)
-    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)  # qpos0: the standing reference pose
-    fromto = np.zeros(6)
-    checked, excluded = [], []
-    for i, a in enumerate(geoms):
-        for b in geoms[i + 1 :]:
-            ga, gb = group[model.geom_bodyid[a]], group[model.geom_bodyid[b]]
-            if ga == gb or group.get(model.body_parentid[ga]) == gb or group.get(model.body_parentid[gb]) == ga:
-                continue
-            if mujoco.mj_geomDistance(model, data, a, b, 0.05, fromto) < 0:
-                excluded.append((a, b))
-            else:
-                checked.append((a, b))
-    return checked, excluded
+    """Returns (checked, excluded) geom pairs: those of bones in different rigid groups not
+    joined by a joint; excluded are those already interpenetrating when standing. The same
+    pairs as the model's self-collision (``model.self_collision_pairs``): with
+    ``physics.self_collision`` on, the checked pairs are the ones that collide."""
+    return self_collision_pairs(scene.model)
 
 
 def _flexion_dofs(scene: Scene) -> tuple[list[int], list[int]]:

@@ -40,7 +40,7 @@ import numpy as np
 
 from skelevo.config import PARTS, Config, PoseConfig
 from skelevo.errors import ConfigError
-from skelevo.model import BuiltModel, pose_qpos
+from skelevo.model import BuiltModel, pose_qpos, self_collision_pairs
 from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts, trunk_bones
 from skelevo.skeleton import Bone, Joint, Skeleton
 
@@ -68,9 +68,10 @@ POSTURES: dict[str, dict] = {
         "fixed": [("knee", 0)],  # at the end of its range: the heels under the buttocks
         "lean": True,  # the centre of mass as far forward over the feet as it rests (a rise needs it there)
         # m: the trunk's boxes may press this far into the legs' capsules (belly and chest on
-        # the thighs and knees; the shipped crouch does 4.8 cm). With 0.5 cm, as elsewhere, the trunk
-        # cannot fold down, the body leans back on its hands and no random vector stands
-        # (adult-male 0 of 100; docs/method.md, "Start poses found").
+        # the thighs and knees; the shipped crouch does 4.8 cm). With 0.5 cm, as elsewhere, the
+        # trunk cannot fold down, the body leans back on its hands and no random vector stands
+        # (adult-male 0 of 100; docs/method.md, "Start poses found"). None with
+        # physics.self_collision: the contacts would push the trunk out of the legs.
         "trunk_on_legs": 0.05,
     },
     # Seated on the ground (the paper's start): knees up, the pelvis tilted back, the
@@ -394,31 +395,15 @@ class _Search:
         self._reach = self.model.geom_rbound[self._g1] + self.model.geom_rbound[self._g2]
 
     def _overlap_pairs(self, soft: float) -> tuple[list[tuple[int, int]], np.ndarray]:
-        """Returns the geom pairs of bones not joined by one joint, and each pair's allowed
-        penetration (its overlap in the standing reference pose, plus the tolerance, plus
-        ``soft`` m between a trunk bone and a thigh or shank: the belly and chest pressed on
-        the legs), m."""
-        model, skeleton = self.model, self.built.skeleton
+        """Returns the geom pairs of bones not joined by one joint (``model.self_collision_pairs``,
+        colliding and excluded alike), and each pair's allowed penetration (its overlap in the
+        standing reference pose, plus the tolerance, plus ``soft`` m between a trunk bone and
+        a thigh or shank: the belly and chest pressed on the legs), m."""
+        model = self.model
         trunk = {model.body(b.name).id for b in self.parts.trunk}
         legs = {model.body(b.name).id for b in (*self.parts.bones("hip"), *self.parts.bones("knee"))}
-
-        def group(bone: Bone) -> Bone:  # a bone without a joint moves with its parent
-            while bone.joint is None and bone.parent is not None:
-                bone = skeleton.bone(bone.parent)
-            return bone
-
-        group_of = {model.body(b.name).id: group(b) for b in skeleton.bones}
-        pairs = []
-        for g1, g2 in itertools.combinations(range(model.ngeom), 2):
-            b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
-            if b1 == 0 or b2 == 0:
-                continue
-            a, b = group_of[b1], group_of[b2]
-            if a is b or (a.parent is not None and group(skeleton.bone(a.parent)) is b):
-                continue
-            if b.parent is not None and group(skeleton.bone(b.parent)) is a:
-                continue
-            pairs.append((g1, g2))
+        colliding, excluded = self_collision_pairs(model)
+        pairs = sorted(colliding + excluded)
         self.data.qpos[:] = model.qpos0
         mujoco.mj_kinematics(model, self.data)
         standing = np.array([self._distance(g1, g2) for g1, g2 in pairs])
@@ -568,6 +553,8 @@ def find_start_pose(
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
     soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
+    if config.physics.self_collision:  # the contacts would push a trunk pressed into the legs out again
+        soft = 0.0
     free = tuple(f for f in FREE_ANGLES if f not in fixed)
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
