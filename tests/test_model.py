@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 
 from skelevo.config import PhysicsConfig, ToneConfig
-from skelevo.model import build_model
+from skelevo.model import build_model, self_collision_pairs
 from skelevo.skeleton import load_skeleton
 
 
@@ -43,3 +43,79 @@ def test_every_drive_is_bounded_by_the_skeleton_strength():
     knee = model.actuator("L-Knee:0")
     assert list(model.actuator_forcerange[knee.id]) == [-204.0, 109.0]
     assert model.actuator_forcelimited.all()
+
+
+# The crouch's fold (the default task's start pose): hips and knees flexed, the spine bent
+# forward, which puts the chest 4.8 cm inside the thighs when nothing stops it.
+FOLD = {"L-Hip": [120.0, 0.0, 0.0], "R-Hip": [120.0, 0.0, 0.0], "L-Knee": [135.0], "R-Knee": [135.0],
+        "Spine2": [50.0, 0.0, 0.0], "Spine3": [30.0, 0.0, 0.0]}  # fmt: skip
+
+
+def _deepest_chest_in_thighs_while_folding(self_collision: bool) -> float:
+    """Returns the deepest penetration (m) of the chest into either thigh while the tone
+    folds a standing body, weightless in the air, into FOLD over 2 s."""
+    built = build_model(load_skeleton(), PhysicsConfig(self_collision=self_collision), ToneConfig())
+    model = built.model
+    model.opt.gravity[:] = 0.0  # nothing but the drives and the bones' contacts acts
+    data = mujoco.MjData(model)
+    data.qpos[2] += 1.0
+    target = model.qpos0.copy()
+    for joint, angles in FOLD.items():
+        target[built.hinge_qpos[joint]] = np.radians(angles)
+    data.ctrl[:] = target[built.actuator_of_qpos]
+    chest = np.flatnonzero(model.geom_bodyid == model.body("Spine3").id)
+    thighs = [g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name.endswith("UpperLeg")]
+    deepest = 0.0
+    for _ in range(int(2.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        for a in chest:
+            for b in thighs:
+                deepest = max(deepest, -mujoco.mj_geomDistance(model, data, a, b, 0.1, None))
+    return deepest
+
+
+def test_without_self_collision_the_folding_chest_passes_into_the_thighs():
+    assert _deepest_chest_in_thighs_while_folding(False) > 0.03
+
+
+def test_with_self_collision_the_folding_chest_stops_at_the_thighs_surface():
+    assert _deepest_chest_in_thighs_while_folding(True) < 0.01
+
+
+def test_the_bones_collide_only_with_self_collision_on_and_then_in_every_pair_not_excluded():
+    skeleton = load_skeleton()
+    off = build_model(skeleton, PhysicsConfig(), ToneConfig()).model
+    on = build_model(skeleton, PhysicsConfig(self_collision=True), ToneConfig()).model
+    assert off.npair == 0
+    colliding, _ = self_collision_pairs(on)
+    assert sorted(zip(on.pair_geom1, on.pair_geom2, strict=True)) == colliding
+
+
+def _rigid_group(model, body: int) -> int:
+    while model.body_jntnum[body] == 0 and model.body_parentid[body] != 0:
+        body = model.body_parentid[body]
+    return body
+
+
+def test_excluded_pairs_are_those_overlapping_when_standing_or_hanging_from_one_rigid_group():
+    """A pair is left out of self-collision because the box-and-capsule body cannot keep it
+    apart: it interpenetrates in the standing pose, or both bones are joined to the same
+    rigid group (their joints sit on one box). Bones joined by a joint are no pair at all."""
+    for name in ("adult-male", "adult-female", "adult-male-neck"):
+        model = build_model(load_skeleton(name), PhysicsConfig(), ToneConfig()).model
+        colliding, excluded = self_collision_pairs(model)
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        group = {b: _rigid_group(model, b) for b in range(1, model.nbody)}
+        parent_group = {b: group.get(model.body_parentid[group[b]], 0) for b in group}
+        for a, b in colliding + excluded:
+            ga, gb = group[model.geom_bodyid[a]], group[model.geom_bodyid[b]]
+            assert ga != gb and parent_group[ga] != gb and parent_group[gb] != ga  # not joined
+            standing = mujoco.mj_geomDistance(model, data, a, b, 0.05, None)
+            siblings = parent_group[ga] == parent_group[gb]
+            assert ((a, b) in excluded) == (standing < 0 or siblings)
+        names = {frozenset(model.body(model.geom_bodyid[g]).name for g in pair) for pair in excluded}
+        assert frozenset({"Spine3", "L-UpperLeg"}) not in names  # the chest on the thighs collides
+        assert frozenset({"L-Hand", "L-UpperLeg"}) in names  # the hanging hand touches the thigh
+        n_geoms = int((model.geom_bodyid != 0).sum())
+        assert len(colliding) > n_geoms * (n_geoms - 1) / 2 * 0.6  # most pairs collide

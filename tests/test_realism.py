@@ -4,7 +4,7 @@ import pytest
 
 from skelevo import realism
 from skelevo.evaluator import evaluate
-from skelevo.model import pose_qpos
+from skelevo.model import pose_qpos, self_collision_pairs
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -84,3 +84,12 @@ def test_a_random_rise_has_a_duration_flexion_and_the_help_the_fitness_reports(e
     assert measures.peak_hip_flexion_deg > 100
     assert measures.tone_work_J > 0
     assert measures.jitter_rad_s2 > 0
+
+
+def test_the_measure_leaves_out_exactly_the_pairs_self_collision_leaves_out(evaluator, standing):
+    scene = evaluator.scene
+    model = scene.model
+    measures = realism.measure(scene, _states(scene, [standing] * 5), np.zeros(scene.plan.size))
+    _, excluded = self_collision_pairs(model)
+    names = sorted({tuple(sorted(model.body(model.geom_bodyid[g]).name for g in pair)) for pair in excluded}, key=str)
+    assert [tuple(p) for p in measures.excluded_pairs] == names

@@ -1,4 +1,5 @@
 import json
+import tomllib
 
 import mujoco
 import numpy as np
@@ -36,6 +37,16 @@ def test_a_run_writes_the_result_with_its_history_and_config(short_run):
     for skeleton in row["skeletons"]:
         assert {"peak_com_height_m", "peak_foot_lift_m", "total_impulse_body_weight_s"} <= set(skeleton)
     assert (out / "config.toml").exists() and (out / "seated_state.npy").exists()
+
+
+def test_the_run_directory_records_whether_the_bones_collide(short_run, tmp_path):
+    _, result, out = short_run
+    assert tomllib.loads((out / "config.toml").read_text())["physics"]["self_collision"] is False
+    solid = tmp_path / "solid.toml"
+    solid.write_text("[physics]\nself_collision = true\n")
+    _, _, again = _run(tmp_path, "solid", "--config", str(solid), "--seed", "3", "--max-iterations", "1")
+    assert tomllib.loads((again / "config.toml").read_text())["physics"]["self_collision"] is True
+    assert load_config(again / "config.toml", whole=True).physics.self_collision
 
 
 def test_evaluations_count_the_initial_population_and_every_clone(short_run):

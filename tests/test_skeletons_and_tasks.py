@@ -114,6 +114,22 @@ def test_the_shipped_tasks_are_listed_and_the_default_is_the_crouch(capsys):
     assert seated.start.posture == "floor-sit" and seated.start.contacts == ["buttocks", "heels", "hands"]
 
 
+def test_the_found_start_tasks_have_solid_bodies_and_the_papers_default_and_the_chair_do_not():
+    for task in ("floor-sit", "supine", "prone"):
+        config = load_config(task=task)
+        assert config.physics.self_collision
+        assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
+        assert make_scene_model_pairs(config) > 100
+    for task in ("crouch", "chair"):
+        assert not load_config(task=task).physics.self_collision
+    assert make_scene_model_pairs(load_config()) == 0
+
+
+def make_scene_model_pairs(config) -> int:
+    """Returns the number of bone-on-bone contact pairs of the model a config builds."""
+    return build_model(load_skeleton(config.skeleton), config.physics, config.tone).model.npair
+
+
 def test_a_config_file_overrides_its_task_and_a_tasks_skeleton_section_applies_to_that_skeleton_only(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text('task = "chair"\n[scene.seat]\ndepth = 0.3\n')

@@ -49,12 +49,13 @@ def found(bodies):
     """Returns (config, built model, found pose) per (body, posture), found once."""
     cache = {}
 
-    def get(body, posture):
-        if (body, posture) not in cache:
+    def get(body, posture, self_collision=False):
+        if (body, posture, self_collision) not in cache:
             config = load_config(skeleton=bodies[body])
+            config = with_overrides(config, {"physics": {"self_collision": self_collision}}, "test")
             built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
-            cache[body, posture] = (config, built, find_start_pose(built, config, posture))
-        return cache[body, posture]
+            cache[body, posture, self_collision] = (config, built, find_start_pose(built, config, posture))
+        return cache[body, posture, self_collision]
 
     return get
 
@@ -93,9 +94,14 @@ def _self_contacts(model, qpos):
     return out
 
 
-@pytest.mark.parametrize("body, posture", list(itertools.product(BODIES, POSTURES)))
-def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, body, posture):
-    config, built, start = found(body, posture)
+SOLID = [(body, posture, True) for body in ("adult-male", "adult-female", "female-1.70m-65kg") for posture in POSTURES]
+
+
+@pytest.mark.parametrize(
+    "body, posture, self_collision", [(b, p, False) for b, p in itertools.product(BODIES, POSTURES)] + SOLID
+)
+def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, body, posture, self_collision):
+    config, built, start = found(body, posture, self_collision)
     model = built.model
     data = mujoco.MjData(model)
     mujoco.mj_setState(model, data, start.settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -112,7 +118,8 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
 
     # No two bones pass into each other more than they do standing (the shapes of a hand
     # and a thigh touch there), in the pose as placed and after settling; in the crouch
-    # the trunk may press into the legs by up to 5 cm (a belly on the thighs).
+    # the trunk may press into the legs by up to 5 cm (a belly on the thighs), unless the
+    # bones collide: then not at all.
     standing = _self_contacts(model, model.qpos0)
     placed = pose_qpos(built, start.pose.joints, start.pose.root_pitch)
     trunk = {b.name for b in parts.trunk}
@@ -120,7 +127,7 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
     for qpos in (placed, data.qpos.copy()):
         for pair, dist in _self_contacts(model, qpos).items():
             names = {model.body(model.geom_bodyid[g]).name for g in pair}
-            soft = 0.05 if posture == "crouch" and names & trunk and names & legs else 0.0
+            soft = 0.05 if posture == "crouch" and not self_collision and names & trunk and names & legs else 0.0
             assert dist >= standing.get(pair, 0.0) - PENETRATION - soft, f"{names} overlap by {-dist:.3f} m"
 
     # At rest: the tone holding the pose, the root stays put for three more seconds.
