@@ -157,9 +157,10 @@ class PhysicsConfig(_Section):
     self_collision: bool = False
     """If true, the bones collide with each other, not only with the floor and props:
     every pair of bones not joined by a joint, except those a box-and-capsule body cannot
-    keep apart (``model.self_collision_pairs``). On in the tasks whose start is found
-    (floor-sit, supine, prone); off by default, for the paper's crouch, whose shipped
-    start presses the chest into the thighs (docs/method.md, "Solid bodies")."""
+    keep apart (``model.self_collision_pairs``). On in the task floor-sit; off by default
+    (the paper's crouch, whose shipped start presses the chest into the thighs) and in
+    supine and prone, whose crouch stage no seed passes with it (docs/method.md, "Solid
+    bodies")."""
 
 
 class ToneConfig(_Section):

@@ -10,9 +10,12 @@ from the start state (time 0) until it settled, at the physics timestep:
 - overlap: the deepest interpenetration between the geoms of two bones that are not
   adjacent, over the motion (sampled every ``OVERLAP_EVERY`` steps). Bones with no joint
   (the clavicles on Spine3, the hip bones on Spine1) are rigid parts of their parent, so
-  "adjacent" is a joint between two rigid groups; pairs that already overlap in the
-  standing reference pose (the box geometry cannot avoid them: e.g. the pelvis box and the
-  tops of the thighs) are excluded and listed in ``Realism.excluded_pairs``.
+  "adjacent" is a joint between two rigid groups (the pelvis box and the tops of the
+  thighs). Pairs the box geometry cannot keep apart are excluded and listed in
+  ``Realism.excluded_pairs``: those joined to the same rigid group (the belly box and the
+  thighs) and those that already overlap in the standing reference pose (the hanging hands
+  and the thighs); the same pairs ``physics.self_collision`` leaves out
+  (``model.self_collision_pairs``).
 - rise duration: from the first impulse to the first instant the centre of mass is within
   5 % of its final height.
 - peak flexion of the hips and knees (the first dof of each joint, flexion positive, as the
