@@ -14,7 +14,7 @@ from skelevo.cli import main
 from skelevo.config import PoseConfig, load_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.initial_pose import make_initial_pose
-from skelevo.model import build_model, pose_qpos
+from skelevo.model import build_model, pose_qpos, self_collision_pairs
 from skelevo.motion import open_run
 from skelevo.parts import PartReader
 from skelevo.simulation import _quiet_mujoco_log
@@ -119,15 +119,18 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
     # No two bones pass into each other more than they do standing (the shapes of a hand
     # and a thigh touch there), in the pose as placed and after settling; in the crouch
     # the trunk may press into the legs by up to 5 cm (a belly on the thighs), unless the
-    # bones collide: then not at all.
+    # two bones collide: then it settles on their surface.
     standing = _self_contacts(model, model.qpos0)
     placed = pose_qpos(built, start.pose.joints, start.pose.root_pitch)
     trunk = {b.name for b in parts.trunk}
     legs = {b.name for b in (*parts.bones("hip"), *parts.bones("knee"))}
-    for qpos in (placed, data.qpos.copy()):
+    colliding = set(self_collision_pairs(model)[0]) if self_collision else set()
+    for qpos, settled in ((placed, False), (data.qpos.copy(), True)):
         for pair, dist in _self_contacts(model, qpos).items():
             names = {model.body(model.geom_bodyid[g]).name for g in pair}
-            soft = 0.05 if posture == "crouch" and not self_collision and names & trunk and names & legs else 0.0
+            stopped = settled and pair in colliding
+            pressed = posture == "crouch" and not stopped and names & trunk and names & legs
+            soft = 0.05 if pressed else 0.0
             assert dist >= standing.get(pair, 0.0) - PENETRATION - soft, f"{names} overlap by {-dist:.3f} m"
 
     # At rest: the tone holding the pose, the root stays put for three more seconds.

@@ -70,8 +70,9 @@ POSTURES: dict[str, dict] = {
         # m: the trunk's boxes may press this far into the legs' capsules (belly and chest on
         # the thighs and knees; the shipped crouch does 4.8 cm). With 0.5 cm, as elsewhere, the
         # trunk cannot fold down, the body leans back on its hands and no random vector stands
-        # (adult-male 0 of 100; docs/method.md, "Start poses found"). None with
-        # physics.self_collision: the contacts would push the trunk out of the legs.
+        # (adult-male 0 of 100; docs/method.md, "Start poses found"). Kept with
+        # physics.self_collision: the placed pose is then a target the trunk's contacts stop
+        # short of (it settles on the legs' surface), as the shipped crouch's is.
         "trunk_on_legs": 0.05,
     },
     # Seated on the ground (the paper's start): knees up, the pelvis tilted back, the
@@ -553,8 +554,6 @@ def find_start_pose(
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
     soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
-    if config.physics.self_collision:  # the contacts would push a trunk pressed into the legs out again
-        soft = 0.0
     free = tuple(f for f in FREE_ANGLES if f not in fixed)
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
