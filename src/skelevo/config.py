@@ -159,7 +159,7 @@ class PhysicsConfig(_Section):
     every pair of bones not joined by a joint, except those a box-and-capsule body cannot
     keep apart (``model.self_collision_pairs``). On in the task floor-sit; off by default
     (the paper's crouch, whose shipped start presses the chest into the thighs) and in
-    supine and prone, whose crouch stage no seed passes with it (docs/method.md, "Solid
+    supine and prone, whose stand fails more often with it (docs/method.md, "Solid
     bodies")."""
 
 
@@ -446,8 +446,8 @@ class StartConfig(_Section):
     seat: bool = False
     keep_given: bool = False
     """Try ``poses.seated`` first, reached as ``poses.reach`` says: kept for a body on which
-    it passes what a found start must (contacts down, no bones overlapping, at rest); for
-    another body the start is found. A task's hand-set start thus stays the same to the
+    it rests with the contacts down (``start_pose.given_start_rests``; overlapping bones are
+    measured, not refused); for another body the start is found. A task's hand-set start thus stays the same to the
     bit where it fits, and every other body gets its own."""
 
     @field_validator("contacts")

@@ -38,7 +38,7 @@ from skelevo.record import StageRecord
 from skelevo.results import machine_info, outcome_record, resumed_timings, write_npy
 from skelevo.simulation import Scene, StageStart
 from skelevo.skeleton import load_skeleton
-from skelevo.start_pose import POSTURES
+from skelevo.start_pose import check_posture
 from skelevo.tasks import load_task
 
 
@@ -73,10 +73,8 @@ def check_stages(config: Config) -> list[Config]:
         try:
             if stage.key_pose.posture is None:
                 checked_pose(built, stage.key_pose, f"stages[{k + 1}].key_pose")
-            elif stage.key_pose.posture not in POSTURES:
-                posture, known = stage.key_pose.posture, ", ".join(POSTURES)
-                key = f"stages[{k + 1}].key_pose.posture"
-                raise ConfigError(f"{key}: unknown posture {posture!r}; postures are {known}")
+            else:
+                check_posture(stage.key_pose.posture, f"stages[{k + 1}].key_pose.posture")
         except ConfigError as exc:
             raise ConfigError(_in_task_file(config, k, str(exc))) from None
         if configs[k].evolution.population != config.evolution.population:

@@ -145,6 +145,12 @@ class FoundPose:
         }
 
 
+def check_posture(name: str, key: str) -> None:
+    """Raises ConfigError naming ``key`` unless ``name`` is one of ``POSTURES``."""
+    if name not in POSTURES:
+        raise ConfigError(f"{key}: unknown posture {name!r}; postures are {', '.join(POSTURES)}")
+
+
 @dataclass(frozen=True)
 class _Item:
     """One point set that must touch: a label, the kind of read-out and MuJoCo ids."""
@@ -248,8 +254,7 @@ class BodyParts:
         """Returns a posture template (``POSTURES``) as a pose of this body's joints.
 
         Raises ConfigError naming ``start.posture`` for an unknown name."""
-        if name not in POSTURES:
-            raise ConfigError(f"start.posture: unknown posture {name!r}; postures are {', '.join(POSTURES)}")
+        check_posture(name, "start.posture")
         template = POSTURES[name]
         joints: dict[str, list[float]] = {}
         for role, names in self.joints.items():  # "fixed" and "root_pitch" are not roles
@@ -552,7 +557,7 @@ def find_start_pose(
     if key not in _FOUND:
         if len(_FOUND) >= 32:
             _FOUND.clear()
-        _FOUND[key] = _find_start_pose(built, config, posture, contacts, seat)
+        _FOUND[key] = _search_start_pose(built, config, posture, contacts, seat)
     return _FOUND[key]
 
 
@@ -568,8 +573,7 @@ def found_key_pose(built: BuiltModel, config: Config, pose: KeyPoseConfig) -> tu
     ConfigError naming ``key_pose`` when the posture is unknown or cannot be put down."""
     if pose.posture is None:
         return pose, None
-    if pose.posture not in POSTURES:
-        raise ConfigError(f"key_pose.posture: unknown posture {pose.posture!r}; postures are {', '.join(POSTURES)}")
+    check_posture(pose.posture, "key_pose.posture")
     goal = config.fitness.goal
     contacts = pose.contacts or (list(goal.contacts) if goal is not None and goal.contacts else None)
     try:
@@ -579,14 +583,8 @@ def found_key_pose(built: BuiltModel, config: Config, pose: KeyPoseConfig) -> tu
     return PoseConfig(joints=found.pose.joints), found.record()
 
 
-def _find_start_pose(
-    built: BuiltModel,
-    config: Config,
-    posture: str | PoseConfig,
-    contacts: list[str] | tuple[str, ...] | None = None,
-    seat: bool = False,
-) -> FoundPose:
-    """``find_start_pose``, searched."""
+def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, seat: bool) -> FoundPose:
+    """``find_start_pose`` without its cache: the search itself."""
     if seat:
         raise ConfigError(
             "start.seat: the start-pose finder does not place a seat yet; give the chair's pose as poses.seated"
