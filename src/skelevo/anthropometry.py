@@ -116,10 +116,92 @@ def _vec(*xs: float) -> list[float]:
     return [_r(x) for x in xs]
 
 
-def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, neck: bool = False) -> dict:
+Vec = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SideLayout:
+    """One side's joints in the standing reference pose, metres (x forward, y left, z up).
+
+    hip: the thigh joint from Spine1's origin (the mid-hip point). thigh, shank: hip to
+    knee, knee to ankle (the legs hang straight down). ankle_height: the ankle above the
+    floor. clavicle: the clavicle's origin from Spine3's. shoulder: the shoulder joint
+    from the clavicle's origin. upper_arm, lower_arm: shoulder to elbow, elbow to wrist
+    (the arms hang straight down).
+    """
+
+    hip: Vec
+    thigh: float
+    shank: float
+    ankle_height: float
+    clavicle: Vec
+    shoulder: Vec
+    upper_arm: float
+    lower_arm: float
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where a body's joints are in the standing reference pose, metres.
+
+    hip_height: Spine1's origin above the floor. spine2, spine3: each trunk bone's origin
+    from the one below's; neck: the Head's origin (C7) from Spine3's. head: C7 to the
+    vertex. sides: {"L": ..., "R": ...}. ``de_leva_layout`` gives it from stature alone;
+    an imported rig gives it from its own joints (``skelevo.rigs``).
+    """
+
+    hip_height: float
+    spine2: Vec
+    spine3: Vec
+    neck: Vec
+    head: float
+    sides: dict[str, SideLayout]
+
+
+def de_leva_layout(sex: Sex, stature: float) -> Layout:
+    """Returns the joints of de Leva's segment lengths for this sex and stature (m)."""
+    seg = DE_LEVA[sex]
+    s = stature / REFERENCE_STATURE
+
+    def length(key: str) -> float:
+        return seg[key].length * stature
+
+    ankle_height = 0.039 * stature
+    hip_height = ankle_height + length("shank") + length("thigh")
+    # The shoulder 0.022 x stature below the suprasternale: the male's drop, from Winter's
+    # shoulder height 0.818 x stature. Winter's landmarks are not by sex, and the female's
+    # longer de Leva trunk would put her shoulders above the sternum at 0.818.
+    sides = {
+        prefix: SideLayout(
+            hip=(0.0, side * 0.09 * s, 0.0),
+            thigh=length("thigh"),
+            shank=length("shank"),
+            ankle_height=ankle_height,
+            clavicle=(0.0, side * 0.02 * s, length("upper_trunk")),
+            shoulder=(0.0, side * 0.17 * s, -0.022 * stature),
+            upper_arm=length("upper_arm"),
+            lower_arm=length("lower_arm"),
+        )
+        for prefix, side in (("L", 1), ("R", -1))
+    }
+    return Layout(
+        hip_height=hip_height,
+        spine2=(0.0, 0.0, length("lower_trunk")),
+        spine3=(0.0, 0.0, length("mid_trunk")),
+        neck=(0.0, 0.0, _spine3_length(seg, stature)),
+        head=length("head"),
+        sides=sides,
+    )
+
+
+def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, neck: bool = False,
+             layout: Layout | None = None) -> dict:
     """Returns a skeleton document (the dict a .skeleton.toml file holds) for this body.
 
     stature: m (1.0-2.3). mass: kg (20-200). Raises ValueError outside those ranges.
+    layout: where the joints are (default: de Leva's lengths for this sex and stature);
+    segment masses are de Leva's shares of ``mass`` either way, centres of mass and radii
+    of gyration their shares of the layout's lengths.
     """
     if sex not in DE_LEVA:
         raise ValueError(f"sex must be 'male' or 'female', found {sex!r}")
@@ -133,8 +215,17 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
     leg_reference, leg_strength = LEG_STRENGTH[sex]
     leg_torque = mass * stature / leg_reference
 
-    def length(key: str) -> float:
-        return seg[key].length * stature
+    layout = layout or de_leva_layout(sex, stature)
+    measured = {
+        "lower_trunk": _norm(layout.spine2),
+        "mid_trunk": _norm(layout.spine3),
+        "head": layout.head,
+    }
+
+    def length(key: str, prefix: str = "L") -> float:
+        side = layout.sides[prefix]
+        limb = {"upper_arm": side.upper_arm, "lower_arm": side.lower_arm, "thigh": side.thigh, "shank": side.shank}
+        return limb.get(key, measured.get(key, seg[key].length * stature))
 
     # de Leva's percentages sum to 100 +- 0.01 (rounding); normalised, the bones weigh ``mass``.
     limbs = ("upper_arm", "lower_arm", "hand", "thigh", "shank", "foot")
@@ -143,18 +234,16 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
     def seg_mass(key: str) -> float:
         return seg[key].mass_pct / total_pct * mass
 
-    def gyration(key: str, axes: tuple[int, int, int] = (0, 1, 2)) -> list[float]:
-        return _vec(*(seg[key].gyration_pct[a] / 100 * length(key) for a in axes))
+    def gyration(key: str, prefix: str = "L") -> list[float]:
+        return _vec(*(seg[key].gyration_pct[a] / 100 * length(key, prefix) for a in range(3)))
 
     def distal_com(key: str) -> float:  # distance of the CoM from the distal end, m
         return (1 - seg[key].com_pct / 100) * length(key)
 
-    def proximal_com(key: str) -> float:
-        return seg[key].com_pct / 100 * length(key)
-
-    def limb_segment(key: str) -> dict:
+    def limb_segment(key: str, prefix: str) -> dict:
         """Mass, centre of mass below the proximal joint and gyration of a limb segment."""
-        return {"mass": _r(seg_mass(key)), "com": _vec(0, 0, -proximal_com(key)), "gyration": gyration(key)}
+        com = seg[key].com_pct / 100 * length(key, prefix)
+        return {"mass": _r(seg_mass(key)), "com": _vec(0, 0, -com), "gyration": gyration(key, prefix)}
 
     def joint(joint_name: str, kind: str, side: int = 1, *, range_scale=1.0, kp_scale=1.0) -> dict:
         dofs = []
@@ -174,20 +263,13 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
             )
         return {"name": joint_name, "dofs": dofs}
 
-    ankle_height = 0.039 * stature
-    hip_height = ankle_height + length("shank") + length("thigh")
-    c7_height = stature - length("head")
-    spine3_length = c7_height - hip_height - length("lower_trunk") - length("mid_trunk")  # to C7
-    # The shoulder 0.022 x stature below the suprasternale: the male's drop, from Winter's
-    # shoulder height 0.818 x stature. Winter's landmarks are not by sex, and the female's
-    # longer de Leva trunk would put her shoulders above the sternum at 0.818.
-    clavicle_end = (0.0, 0.17 * s, -0.022 * stature)
+    spine3_length = _norm(layout.neck)  # Spine3's origin to C7
 
     bones: list[dict] = [
         {
             "name": "Spine1",  # lower trunk, navel to mid-hip; frame at the mid-hip point
             "parent": "",
-            "offset": _vec(0, 0, hip_height),
+            "offset": _vec(0, 0, layout.hip_height),
             "mass": _r(seg_mass("lower_trunk") - 2 * 1.0 * kg),
             "com": _vec(0, 0, distal_com("lower_trunk")),
             "gyration": gyration("lower_trunk"),
@@ -197,7 +279,7 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
         {
             "name": "Spine2",  # mid trunk, xiphoid to navel
             "parent": "Spine1",
-            "offset": _vec(0, 0, length("lower_trunk")),
+            "offset": _vec(*layout.spine2),
             "mass": _r(seg_mass("mid_trunk")),
             "com": _vec(0, 0, distal_com("mid_trunk")),
             "gyration": gyration("mid_trunk"),
@@ -213,7 +295,7 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
         {
             "name": "Spine3",  # upper trunk, suprasternale to xiphoid, extended to C7 height
             "parent": "Spine2",
-            "offset": _vec(0, 0, length("mid_trunk")),
+            "offset": _vec(*layout.spine3),
             "mass": _r(seg_mass("upper_trunk") - 2 * 0.5 * kg),
             "com": _vec(0, 0, distal_com("upper_trunk")),
             "gyration": gyration("upper_trunk"),
@@ -228,18 +310,20 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
         },
     ]
     for prefix, side in (("L", 1), ("R", -1)):
+        lay = layout.sides[prefix]
+        clavicle_end = lay.shoulder
         bones += [
             {
                 "name": f"{prefix}-Clavicle",
                 "parent": "Spine3",
-                "offset": _vec(0, side * 0.02 * s, length("upper_trunk")),
+                "offset": _vec(*lay.clavicle),
                 "mass": _r(0.5 * kg),
-                "com": _vec(0, side * clavicle_end[1] / 2, clavicle_end[2] / 2),
+                "com": _vec(*(c / 2 for c in clavicle_end)),
                 "gyration": _vec(0.03 * s, 0.01 * s, 0.03 * s),
                 "geoms": [
                     {
                         "type": "capsule",
-                        "fromto": _vec(0, 0, 0, 0, side * clavicle_end[1], clavicle_end[2]),
+                        "fromto": _vec(0, 0, 0, *clavicle_end),
                         "size": _vec(0.025 * w),
                     }
                 ],
@@ -247,31 +331,31 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
             {
                 "name": f"{prefix}-UpperArm",
                 "parent": f"{prefix}-Clavicle",
-                "offset": _vec(0, side * clavicle_end[1], clavicle_end[2]),
-                **limb_segment("upper_arm"),
+                "offset": _vec(*clavicle_end),
+                **limb_segment("upper_arm", prefix),
                 "joint": joint(f"{prefix}-Shoulder", "Shoulder", side),
-                "geoms": [_capsule(0.02 * s, length("upper_arm") - 0.02 * s, 0.045 * w)],
+                "geoms": [_capsule(0.02 * s, lay.upper_arm - 0.02 * s, 0.045 * w)],
             },
             {
                 "name": f"{prefix}-LowerArm",
                 "parent": f"{prefix}-UpperArm",
-                "offset": _vec(0, 0, -length("upper_arm")),
-                **limb_segment("lower_arm"),
+                "offset": _vec(0, 0, -lay.upper_arm),
+                **limb_segment("lower_arm", prefix),
                 "joint": joint(f"{prefix}-Elbow", "Elbow", side),
-                "geoms": [_capsule(0.02 * s, length("lower_arm") - 0.02 * s, 0.035 * w)],
+                "geoms": [_capsule(0.02 * s, lay.lower_arm - 0.02 * s, 0.035 * w)],
             },
             {
                 "name": f"{prefix}-Hand",
                 "parent": f"{prefix}-LowerArm",
-                "offset": _vec(0, 0, -length("lower_arm")),
-                **limb_segment("hand"),
+                "offset": _vec(0, 0, -lay.lower_arm),
+                **limb_segment("hand", prefix),
                 "joint": joint(f"{prefix}-Wrist", "Wrist", side),
                 "geoms": [{"type": "box", "pos": _vec(0, 0, -0.06 * s), "size": _vec(0.02 * w, 0.045 * s, 0.06 * s)}],
             },
             {
                 "name": f"{prefix}-Hip",
                 "parent": "Spine1",
-                "offset": _vec(0, side * 0.09 * s, 0),
+                "offset": _vec(*lay.hip),
                 "mass": _r(1.0 * kg),
                 "com": _vec(-0.04 * s, 0, -0.03 * s),
                 "gyration": _vec(0.05 * s, 0.05 * s, 0.05 * s),
@@ -281,17 +365,17 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
                 "name": f"{prefix}-UpperLeg",
                 "parent": f"{prefix}-Hip",
                 "offset": [0.0, 0.0, 0.0],
-                **limb_segment("thigh"),
+                **limb_segment("thigh", prefix),
                 "joint": joint(f"{prefix}-Hip", "Hip", side),
-                "geoms": [_capsule(0.05 * s, length("thigh") - 0.044 * s, 0.07 * w)],
+                "geoms": [_capsule(0.05 * s, lay.thigh - 0.044 * s, 0.07 * w)],
             },
             {
                 "name": f"{prefix}-LowerLeg",
                 "parent": f"{prefix}-UpperLeg",
-                "offset": _vec(0, 0, -length("thigh")),
-                **limb_segment("shank"),
+                "offset": _vec(0, 0, -lay.thigh),
+                **limb_segment("shank", prefix),
                 "joint": joint(f"{prefix}-Knee", "Knee"),
-                "geoms": [_capsule(0.03 * s, length("shank") - 0.043 * s, 0.05 * w)],
+                "geoms": [_capsule(0.03 * s, lay.shank - 0.043 * s, 0.05 * w)],
             },
             _foot(
                 prefix,
@@ -301,11 +385,11 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
                 s,
                 w,
                 seg_mass("foot"),
-                ankle_height,
+                lay,
                 joint(f"{prefix}-Ankle", "Ankle", side),
             ),
         ]
-    bones += _head(seg, stature, s, seg_mass("head"), neck, joint)
+    bones += _head(seg, layout, s, seg_mass("head"), neck, joint)
     for index, bone in enumerate(bones, 1):
         bone["index"] = index
     sex_word = "female" if sex == "female" else "male"
@@ -327,7 +411,8 @@ def _capsule(start: float, end: float, radius: float) -> dict:
     return {"type": "capsule", "fromto": _vec(0, 0, -start, 0, 0, -end), "size": _vec(radius)}
 
 
-def _foot(prefix, side, seg, stature, s, w, foot_mass, ankle_height, joint) -> dict:
+def _foot(prefix, side, seg, stature, s, w, foot_mass, lay: SideLayout, joint) -> dict:
+    ankle_height = lay.ankle_height
     foot = seg["foot"]
     foot_length = foot.length * stature
     heel = 0.06 / 0.259 * foot_length  # heel behind the ankle, the male's share of foot length
@@ -335,7 +420,7 @@ def _foot(prefix, side, seg, stature, s, w, foot_mass, ankle_height, joint) -> d
     return {
         "name": f"{prefix}-Foot",
         "parent": f"{prefix}-LowerLeg",
-        "offset": _vec(0, 0, -seg["shank"].length * stature),
+        "offset": _vec(0, 0, -lay.shank),
         "mass": _r(foot_mass),
         "com": _vec(-heel + foot.com_pct / 100 * foot_length, 0, -0.035 * s),
         # The foot lies along x: its longitudinal radius is about x, sagittal about z.
@@ -351,9 +436,9 @@ def _foot(prefix, side, seg, stature, s, w, foot_mass, ankle_height, joint) -> d
     }
 
 
-def _head(seg, stature, s, head_mass, neck, joint) -> list[dict]:
+def _head(seg, layout: Layout, s, head_mass, neck, joint) -> list[dict]:
     head = seg["head"]
-    length = head.length * stature
+    length = layout.head
     com_from_c7 = (1 - head.com_pct / 100) * length
     sphere_z, radius = 0.144 / 0.244 * length, 0.10 / 0.244 * length  # the male's skull in its segment
     gyr = [g / 100 * length for g in head.gyration_pct]
@@ -362,7 +447,7 @@ def _head(seg, stature, s, head_mass, neck, joint) -> list[dict]:
             {
                 "name": "Head",  # vertex to C7; frame at the neck joint (C7 height)
                 "parent": "Spine3",
-                "offset": _vec(0, 0, _spine3_length(seg, stature)),
+                "offset": _vec(*layout.neck),
                 "mass": _r(head_mass),
                 "com": _vec(0, 0, com_from_c7),
                 "gyration": _vec(*gyr),
@@ -388,7 +473,7 @@ def _head(seg, stature, s, head_mass, neck, joint) -> list[dict]:
         {
             "name": "Neck",  # C7 to the skull base
             "parent": "Spine3",
-            "offset": _vec(0, 0, _spine3_length(seg, stature)),
+            "offset": _vec(*layout.neck),
             "mass": _r(neck_mass),
             "com": _vec(0, 0, neck_com),
             "gyration": _vec(*neck_gyr),
@@ -406,6 +491,10 @@ def _head(seg, stature, s, head_mass, neck, joint) -> list[dict]:
             "geoms": [{"type": "sphere", "pos": _vec(0.01 * s, 0, sphere_z - neck_length), "size": _vec(radius)}],
         },
     ]
+
+
+def _norm(v: Vec) -> float:
+    return math.sqrt(sum(c * c for c in v))
 
 
 def _spine3_length(seg, stature) -> float:
