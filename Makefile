@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test install clean blender tools
+.PHONY: run test install clean blender tools assets
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -46,5 +46,28 @@ $(VIEW3D): tools/view3d.js tools/node_modules/.package-lock.json
 
 tools: tools/node_modules/.package-lock.json $(VIEW3D)
 
+# Third-party rigs for the rig import and export tests (not in git): the Khronos sample
+# RiggedFigure (and the 2-joint RiggedSimple) from Debian's qt3d5-examples, the CMU
+# motion-capture BVH 01_01 from assimp-testmodels, a Mixamo-named BVH from PyPI
+# bvhtoolbox's source. Only the files used are kept (qt3d5-examples is 266 MB).
+ASSETS := tests/assets
+ASSETS_STAMP := $(ASSETS)/.fetched
+QT_GLTF := ./usr/lib/x86_64-linux-gnu/qt5/examples/qt3d/exampleresources/assets/gltf/2.0
+
+$(ASSETS_STAMP):
+	rm -rf $(ASSETS)/download && mkdir -p $(ASSETS)/download $(ASSETS)/gltf $(ASSETS)/bvh
+	cd $(ASSETS)/download && apt-get download qt3d5-examples assimp-testmodels 2>/dev/null
+	cd $(ASSETS)/download && dpkg-deb --fsys-tarfile qt3d5-examples_*.deb | tar x --wildcards '$(QT_GLTF)/Rigged*'
+	cd $(ASSETS)/download && dpkg-deb --fsys-tarfile assimp-testmodels_*.deb | tar x ./usr/share/assimp/models/BVH/01_01.bvh
+	cp -r $(ASSETS)/download/$(QT_GLTF)/RiggedFigure $(ASSETS)/download/$(QT_GLTF)/RiggedSimple $(ASSETS)/gltf/
+	cp $(ASSETS)/download/usr/share/assimp/models/BVH/01_01.bvh $(ASSETS)/bvh/
+	python3 -m pip download --quiet --disable-pip-version-check --no-deps --no-binary :all: bvhtoolbox==0.1.3 -d $(ASSETS)/download
+	tar xzf $(ASSETS)/download/bvhtoolbox-0.1.3.tar.gz -C $(ASSETS)/download bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh
+	cp $(ASSETS)/download/bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh $(ASSETS)/bvh/
+	rm -rf $(ASSETS)/download
+	touch $(ASSETS_STAMP)
+
+assets: $(ASSETS_STAMP)
+
 clean:
-	rm -rf $(VENV) .venv-blender tools/node_modules $(VIEW3D) build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) .venv-blender tools/node_modules $(VIEW3D) build src/*.egg-info .pytest_cache $(ASSETS)

@@ -264,6 +264,12 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
         return {"name": joint_name, "dofs": dofs}
 
     spine3_length = _norm(layout.neck)  # Spine3's origin to C7
+    # A rig's spine joints lie along its back, behind the trunk's mass: each trunk bone's
+    # box and centre of mass stay above the mid-hip point, where de Leva's body has them,
+    # wherever its joint is (behind: x below 0). Zero for a de Leva layout.
+    behind2 = layout.spine2[0]
+    behind3 = behind2 + layout.spine3[0]
+    behind_head = behind3 + layout.neck[0]
 
     bones: list[dict] = [
         {
@@ -281,13 +287,13 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
             "parent": "Spine1",
             "offset": _vec(*layout.spine2),
             "mass": _r(seg_mass("mid_trunk")),
-            "com": _vec(0, 0, distal_com("mid_trunk")),
+            "com": _vec(0 - behind2, 0, distal_com("mid_trunk")),
             "gyration": gyration("mid_trunk"),
             "joint": joint("Spine2", "Spine2"),
             "geoms": [
                 {
                     "type": "box",
-                    "pos": _vec(0, 0, length("mid_trunk") / 2),
+                    "pos": _vec(0 - behind2, 0, length("mid_trunk") / 2),
                     "size": _vec(0.095 * w, 0.14 * s, length("mid_trunk") / 2),
                 }
             ],
@@ -297,13 +303,13 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
             "parent": "Spine2",
             "offset": _vec(*layout.spine3),
             "mass": _r(seg_mass("upper_trunk") - 2 * 0.5 * kg),
-            "com": _vec(0, 0, distal_com("upper_trunk")),
+            "com": _vec(0 - behind3, 0, distal_com("upper_trunk")),
             "gyration": gyration("upper_trunk"),
             "joint": joint("Spine3", "Spine3"),
             "geoms": [
                 {
                     "type": "box",
-                    "pos": _vec(0, 0, spine3_length / 2),
+                    "pos": _vec(0 - behind3, 0, spine3_length / 2),
                     "size": _vec(0.10 * w, 0.16 * s, spine3_length / 2),
                 }
             ],
@@ -389,7 +395,7 @@ def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, 
                 joint(f"{prefix}-Ankle", "Ankle", side),
             ),
         ]
-    bones += _head(seg, layout, s, seg_mass("head"), neck, joint)
+    bones += _head(seg, layout, s, seg_mass("head"), neck, joint, behind_head)
     for index, bone in enumerate(bones, 1):
         bone["index"] = index
     sex_word = "female" if sex == "female" else "male"
@@ -436,7 +442,7 @@ def _foot(prefix, side, seg, stature, s, w, foot_mass, lay: SideLayout, joint) -
     }
 
 
-def _head(seg, layout: Layout, s, head_mass, neck, joint) -> list[dict]:
+def _head(seg, layout: Layout, s, head_mass, neck, joint, behind: float) -> list[dict]:
     head = seg["head"]
     length = layout.head
     com_from_c7 = (1 - head.com_pct / 100) * length
@@ -449,10 +455,10 @@ def _head(seg, layout: Layout, s, head_mass, neck, joint) -> list[dict]:
                 "parent": "Spine3",
                 "offset": _vec(*layout.neck),
                 "mass": _r(head_mass),
-                "com": _vec(0, 0, com_from_c7),
+                "com": _vec(0 - behind, 0, com_from_c7),
                 "gyration": _vec(*gyr),
                 "joint": joint("Neck", "Neck"),
-                "geoms": [{"type": "sphere", "pos": _vec(0.01 * s, 0, sphere_z), "size": _vec(radius)}],
+                "geoms": [{"type": "sphere", "pos": _vec(0.01 * s - behind, 0, sphere_z), "size": _vec(radius)}],
             }
         ]
     # Split: the neck a uniform rod from C7, the head the rest, keeping the segment's
@@ -485,10 +491,12 @@ def _head(seg, layout: Layout, s, head_mass, neck, joint) -> list[dict]:
             "parent": "Neck",
             "offset": _vec(0, 0, neck_length),
             "mass": _r(skull_mass),
-            "com": _vec(0, 0, skull_com - neck_length),
+            "com": _vec(0 - behind, 0, skull_com - neck_length),
             "gyration": _vec(*skull_gyr),
             "joint": joint("Head", "Neck", range_scale=0.5, kp_scale=2.0),
-            "geoms": [{"type": "sphere", "pos": _vec(0.01 * s, 0, sphere_z - neck_length), "size": _vec(radius)}],
+            "geoms": [
+                {"type": "sphere", "pos": _vec(0.01 * s - behind, 0, sphere_z - neck_length), "size": _vec(radius)}
+            ],
         },
     ]
 
@@ -531,7 +539,8 @@ def to_toml(document: dict) -> str:
         "# Frames at each bone's proximal joint, x forward, y left, z up. Units: m, kg, degrees, N·m.",
         "",
     ]
-    lines += [f"{k} = {_inline(v)}" for k, v in document.items() if k != "bones"]
+    tables = {k: v for k, v in document.items() if isinstance(v, dict)}  # e.g. an imported rig's [rig]
+    lines += [f"{k} = {_inline(v)}" for k, v in document.items() if k != "bones" and k not in tables]
     for bone in document["bones"]:
         lines += ["", "[[bones]]"]
         lines += [f"{k} = {_inline(v)}" for k, v in bone.items() if k != "joint" or "dofs" not in v]
@@ -540,4 +549,8 @@ def to_toml(document: dict) -> str:
             lines += ["[bones.joint]", f"name = {_inline(joint['name'])}", "dofs = ["]
             lines += [f"  {_inline(d)}," for d in joint["dofs"]]
             lines.append("]")
+    for key, table in tables.items():
+        lines += ["", f"[{key}]"] + [f"{k} = {_inline(v)}" for k, v in table.items() if not isinstance(v, dict)]
+        for sub, values in ((k, v) for k, v in table.items() if isinstance(v, dict)):
+            lines += [f"[{key}.{sub}]"] + [f"{k} = {_inline(v)}" for k, v in values.items()]
     return "\n".join(lines) + "\n"

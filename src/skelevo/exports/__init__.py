@@ -47,6 +47,26 @@ def motion_tracks(run_dir: Path, members: list[int | None], iteration: int | Non
     return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
 
 
+def motion_frames(run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30):
+    """Returns (qpos at fps (frames x nq), the built model, the motion) of one member's
+    whole motion (1-based; default the best) at an iteration (1-based; default the last);
+    of a staged run, the best of each stage in sequence."""
+    if fps not in FRAME_RATES:
+        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    if RunRecord.load(run_dir).stages:
+        if member is not None or iteration is not None:
+            raise ConfigError(
+                "a staged run exports the best of each stage in sequence; leave out {member} and {iteration}",
+                mentions=("member", "iteration"),
+            )
+        motion = staged_motion(run_dir)
+        built = replay_members(run_dir, [None], None, stage=0).scene.built
+    else:
+        replayed = replay_members(run_dir, [member], iteration)
+        motion, built = replayed.motions[0], replayed.scene.built
+    return frames_at(motion, fps), built, motion
+
+
 def export_motion(
     run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
 ) -> Export:
@@ -54,19 +74,8 @@ def export_motion(
     best) at an iteration (1-based; default the last) into run_dir."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    if RunRecord.load(run_dir).stages:  # a staged run: the stages' best motions in sequence
-        if member is not None or iteration is not None:
-            raise ConfigError(
-                "a staged run exports the best of each stage in sequence; leave out {member} and {iteration}",
-                mentions=("member", "iteration"),
-            )
-        if fps not in FRAME_RATES:
-            raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
-        motion = staged_motion(run_dir)
-        built = replay_members(run_dir, [None], None, stage=0).scene.built
-        track, bones = pose_track(built, frames_at(motion, fps), fps), built.skeleton
-    else:
-        [(track, motion)], bones = motion_tracks(run_dir, [member], iteration, fps)
+    frames, built, motion = motion_frames(run_dir, member, iteration, fps)
+    track, bones = pose_track(built, frames, fps), built.skeleton
     files = {
         run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
         run_dir / f"{name}.glb": glb_bytes([Actor(track, bones)]),

@@ -1,0 +1,194 @@
+"""Which rig joint is which of the paper's bones (Table I): from names, structure or a file.
+
+The limbs are found by name, in the conventions a rig importer meets (Mixamo
+``mixamorig:LeftUpLeg``, CMU ``LeftUpLeg``, Rigify / Blender ``thigh.L`` and ``DEF-thigh.L``,
+Unreal ``thigh_l``, VRM ``leftUpperLeg``, SMPL ``left_hip``, 3ds Max ``Bip01 L Thigh``):
+the side from a left / right word or letter, the rest of the name against each limb
+segment's words. The trunk is found by structure, which is the same in every convention:
+the hips are where the legs meet, the chest where the arms meet, and the joints on the
+path from the hips up to the head are the spine (``skelevo.rigs.body`` chooses which of
+them bend). A mapping file names what the names cannot (a rig of ``Joint1…`` or unnamed
+nodes)::
+
+    # skelevo bone = rig joint (a glTF node without a name is "node<index>")
+    [bones]
+    L-UpperLeg = "node7"
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+from skelevo.errors import ConfigError
+from skelevo.rigs.reading import Rig
+
+SIDES = ("L", "R")
+LIMB_SEGMENTS = ("Clavicle", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot")
+REQUIRED_SEGMENTS = ("UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot")
+TRUNK_BONES = ("Spine1", "Spine2", "Spine3", "Head")
+MAPPABLE = TRUNK_BONES + tuple(f"{side}-{segment}" for side in SIDES for segment in LIMB_SEGMENTS)
+
+# Each limb segment's words, once the side and separators are stripped and the name is
+# lower case. Ambiguous words are resolved below: "shoulder" is the clavicle beside an
+# "arm", the upper arm beside a "collar" (SMPL); "hip" the thigh only with nothing better.
+WORDS = {
+    "UpperLeg": ("upleg", "upperleg", "thigh", "femur"),
+    "LowerLeg": ("leg", "lowerleg", "shin", "calf", "knee", "shank", "crus"),
+    "Foot": ("foot", "ankle"),
+    "Clavicle": ("clavicle", "collar", "shoulder"),
+    "UpperArm": ("arm", "upperarm", "humerus"),
+    "LowerArm": ("forearm", "lowerarm", "elbow"),
+    "Hand": ("hand", "wrist"),
+}
+HEAD_WORDS = ("head",)
+
+_PREFIXES = re.compile(r"^(def|org|bip0*1|bip)[-_. ]+", re.IGNORECASE)
+_SIDE_FORMS = (
+    re.compile(r"^(?P<side>left|right)(?=[A-Z_.\- ]|[a-z])", re.IGNORECASE),  # LeftUpLeg, left_hip, leftUpperLeg
+    re.compile(r"^(?P<side>[LR])(?=[A-Z_.\- ])"),  # LHipJoint, L_Hip, L Thigh
+    re.compile(r"[_.\- ](?P<side>[lLrR]|left|right|Left|Right)$"),  # thigh.L, thigh_l, Thigh L
+    re.compile(r"[_.\- ](?P<side>[LR])[_.\- ]"),  # Bip01 L Thigh (after the prefix), thigh_L_01
+)
+
+
+def name_parts(name: str) -> tuple[str | None, str]:
+    """Returns (side "L", "R" or None, the rest of the name: lower case, letters and digits)."""
+    short = re.split(r"[:|]", name)[-1]
+    short = re.sub(r"\.\d{3}$", "", short)  # Blender's .001 duplicates
+    short = _PREFIXES.sub("", short)
+    side = None
+    for form in _SIDE_FORMS:
+        match = form.search(short)
+        if match:
+            side = "L" if match["side"][0] in "lL" else "R"
+            short = short[: match.start("side")] + short[match.end("side") :]
+            break
+    return side, re.sub(r"[^a-z0-9]", "", short.lower())
+
+
+def _depth(rig: Rig, j: int) -> int:
+    depth = 0
+    while rig.parents[j] >= 0:
+        j, depth = int(rig.parents[j]), depth + 1
+    return depth
+
+
+def names_map(rig: Rig) -> dict[str, int]:
+    """Returns {skelevo bone: rig joint} for the limb segments and the head its names give.
+
+    Where two joints give the same segment (Rigify's thigh.L and thigh.L.001), the one
+    nearest the root is the segment's joint; the others are carried by it."""
+    found: dict[tuple[str | None, str], list[int]] = {}
+    for j, name in enumerate(rig.names):
+        found.setdefault(name_parts(name), []).append(j)
+
+    def first(side: str | None, words: tuple[str, ...]) -> int | None:
+        hits = [j for word in words for j in found.get((side, word), [])]
+        return min(hits, key=lambda j: _depth(rig, j)) if hits else None
+
+    out: dict[str, int] = {}
+    for side in SIDES:
+        words = dict(WORDS)
+        has_arm = first(side, WORDS["UpperArm"]) is not None
+        if not has_arm and first(side, ("collar", "clavicle")) is not None:  # SMPL: shoulder is the upper arm
+            words["UpperArm"] = ("shoulder",)
+            words["Clavicle"] = ("collar", "clavicle")
+        if first(side, WORDS["UpperLeg"]) is None:  # SMPL: hip is the thigh joint
+            words["UpperLeg"] = ("hip",)
+        if first(side, ("ankle",)) is not None:  # SMPL: ankle is the foot, foot the toes
+            words["Foot"] = ("ankle",)
+        for segment in LIMB_SEGMENTS:
+            j = first(side, words[segment])
+            if j is not None:
+                out[f"{side}-{segment}"] = j
+    head = first(None, HEAD_WORDS)
+    if head is not None:
+        out["Head"] = head
+    return out
+
+
+def read_map_file(path: str | Path, rig: Rig) -> dict[str, int]:
+    """Returns {skelevo bone: rig joint} of a mapping file; ConfigError naming the file,
+    key and line for an unknown bone or joint."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+        data = tomllib.loads(text)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read it ({exc.strerror})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: not a TOML mapping file ({exc})") from None
+    bones = data.get("bones")
+    if not isinstance(bones, dict) or set(data) - {"bones"}:
+        raise ConfigError(f"{path}: expected one [bones] table of skelevo bone = rig joint")
+
+    def line_of(key: str) -> int:
+        for number, line in enumerate(text.splitlines(), 1):
+            if re.match(rf"\s*\"?{re.escape(key)}\"?\s*=", line):
+                return number
+        return 1
+
+    out = {}
+    for bone, joint in bones.items():
+        where = f"{path}: line {line_of(bone)}: bones.{bone}"
+        if bone not in MAPPABLE:
+            raise ConfigError(f"{where}: unknown skelevo bone (expected one of {', '.join(MAPPABLE)})")
+        if not isinstance(joint, str) or joint not in rig.names:
+            raise ConfigError(f"{where}: the rig {rig.source} has no joint {joint!r}")
+        out[bone] = rig.index(joint)
+    return out
+
+
+def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
+    """Returns {skelevo bone: rig joint} for every limb segment (clavicles where the rig
+    has them), the hips (Spine1), the chest (Spine3) and the head: from the names, with
+    ``given`` (a mapping file's) taking precedence. ConfigError, one line naming the rig,
+    for a rig that is not a humanoid or lacks a limb."""
+    mapping = {**names_map(rig), **(given or {})}
+    missing = [f"{side}-{s}" for side in SIDES for s in REQUIRED_SEGMENTS if f"{side}-{s}" not in mapping]
+    if "Head" not in mapping:
+        missing.append("Head")
+    if missing:
+        found = ", ".join(f"{bone}={rig.names[j]}" for bone, j in mapping.items()) or "nothing"
+        raise ConfigError(
+            f"{rig.source}: not a humanoid skelevo can map: no joint for {', '.join(missing)} "
+            f"(found {found}); name them in a mapping file (--map)"
+        )
+    for side in SIDES:  # each limb a chain, proximal to distal
+        for chain in (("Clavicle", "UpperArm", "LowerArm", "Hand"), ("UpperLeg", "LowerLeg", "Foot")):
+            present = [f"{side}-{s}" for s in chain if f"{side}-{s}" in mapping]
+            for upper, lower in zip(present, present[1:], strict=False):
+                if not rig.is_below(mapping[lower], mapping[upper]):
+                    raise ConfigError(
+                        f"{rig.source}: {lower} ({rig.names[mapping[lower]]}) does not hang below "
+                        f"{upper} ({rig.names[mapping[upper]]}); fix the mapping (--map)"
+                    )
+    hips = mapping.get("Spine1", _common_ancestor(rig, mapping["L-UpperLeg"], mapping["R-UpperLeg"]))
+    chest = mapping.get("Spine3", _common_ancestor(rig, mapping["L-UpperArm"], mapping["R-UpperArm"]))
+    if hips < 0 or chest < 0 or not rig.is_below(chest, hips) or not rig.is_below(mapping["Head"], chest):
+        raise ConfigError(
+            f"{rig.source}: not a humanoid: the arms must branch from a chest above the hips where the "
+            "legs branch, and the head hang from that chest"
+        )
+    mapping["Spine1"], mapping["Spine3"] = hips, chest
+    return mapping
+
+
+def _common_ancestor(rig: Rig, a: int, b: int) -> int:
+    """Returns the nearest joint both hang below (-1: none)."""
+    above_a = set()
+    while a >= 0:
+        a = int(rig.parents[a])
+        above_a.add(a)
+    while b >= 0:
+        b = int(rig.parents[b])
+        if b in above_a:
+            return b
+    return -1
+
+
+def describe(rig: Rig, mapping: dict[str, int]) -> str:
+    """Returns the map on one line: ``Spine1=Hips, ...`` in Table I's order."""
+    return ", ".join(f"{bone}={rig.names[mapping[bone]]}" for bone in MAPPABLE if bone in mapping)
