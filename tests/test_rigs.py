@@ -213,7 +213,9 @@ def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_p
     for key in ("nodes", "meshes", "skins", "materials"):
         assert _without_trs(exported[key]) == _without_trs(original[key]), key
     assert len(exported["animations"]) == len(original["animations"]) + 1
-    assert set(_validator_errors(glb)) <= set(_validator_errors(FIGURE))  # no error the input rig did not have
+    packed = tmp_path / "RiggedFigure-input.glb"  # the input as one file (the validator reads one file)
+    packed.write_bytes(_glb_of(FIGURE))
+    assert set(_validator_errors(glb)) <= set(_validator_errors(packed))  # no error the input rig did not have
     report = _blender(glb, "skelevo")
     _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
 

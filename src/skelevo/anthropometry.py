@@ -194,8 +194,9 @@ def de_leva_layout(sex: Sex, stature: float) -> Layout:
     )
 
 
-def generate(stature: float, mass: float, sex: Sex, *, name: str | None = None, neck: bool = False,
-             layout: Layout | None = None) -> dict:
+def generate(
+    stature: float, mass: float, sex: Sex, *, name: str | None = None, neck: bool = False, layout: Layout | None = None
+) -> dict:
     """Returns a skeleton document (the dict a .skeleton.toml file holds) for this body.
 
     stature: m (1.0-2.3). mass: kg (20-200). Raises ValueError outside those ranges.
