@@ -217,6 +217,8 @@ def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_p
     packed.write_bytes(_glb_of(FIGURE))
     assert set(_validator_errors(glb)) <= set(_validator_errors(packed))  # no error the input rig did not have
     report = _blender(glb, "skelevo")
+    for pose in ("rest", "last"):  # Blender calls an unnamed node <index> Node_<index>, skelevo node<index>
+        report[pose] = {name.replace("Node_", "node"): z for name, z in report[pose].items()}
     _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
 
 
