@@ -68,7 +68,8 @@ def export_onto(run_dir: str | Path, rig_path: str | Path, fps: int = 30) -> Ont
     frames, built, _ = motion_frames(run_dir, fps=fps)
     body = onto.rig_for_run(run_dir, rig_path, built.skeleton, skeleton_text)
     motion = onto.rig_motion(body, built, frames, fps)
-    stem = f"{rig_path.stem}-{run_config(run_dir).task}"
+    task = Path(run_config(run_dir).task).name.removesuffix(".toml").removesuffix(".task")  # a name or a file
+    stem = f"{rig_path.stem}-{task}"
     files = {}
     if body.rig.kind == "gltf":
         files[run_dir / f"{stem}.glb"] = onto.glb_onto(motion, f"skelevo {stem}")

@@ -191,7 +191,6 @@ def rig_body(
     given: dict[str, int] | None = None,
     *,
     sex: Sex = "male",
-    mass: float | None = None,
     stature: float | None = None,
     scale: float | None = None,
 ) -> RigBody:

@@ -256,17 +256,19 @@ def _to_trs(node: dict) -> None:
 # --- BVH --------------------------------------------------------------------------------
 
 
-def bvh_onto(motion: RigMotion, rig_text: str | None = None) -> str:
+def bvh_onto(motion: RigMotion) -> str:
     """Returns the rig's BVH (a BVH rig's own hierarchy, or one written from a glTF rig's
-    joints) with the motion. Rotations are relative to the rest pose, as BVH has them."""
+    joints) with the motion. Rotations are relative to the rest pose, as BVH has them;
+    the root's OFFSET is zero and its position channels absolute (as ``best.bvh``)."""
     rig = motion.body.rig
     if rig.bvh is not None:
-        channels, offsets = rig.bvh.channels, rig.bvh.offsets
+        channels, offsets = rig.bvh.channels, rig.bvh.offsets.copy()
+        offsets[rig.parents < 0] = 0.0  # the root's position channels are absolute, its OFFSET zero
         end_sites = rig.bvh.end_sites
         rest_rotation = np.tile(np.eye(3), (len(rig.names), 1, 1))
     else:  # a glTF rig: its joints with offsets from their rest positions, rest rotations zero
         position = rig.rest[:, :3, 3]
-        offsets = np.array([position[j] - (position[p] if p >= 0 else 0) for j, p in enumerate(rig.parents)])
+        offsets = np.array([position[j] - position[p] if p >= 0 else np.zeros(3) for j, p in enumerate(rig.parents)])
         channels = tuple(
             ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
             if p < 0
