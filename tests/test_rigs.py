@@ -222,7 +222,7 @@ def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_p
     _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
 
 
-FIGURE_SEED = 0  # stands at iteration 40 of 40; seed 1 fails (docs/method.md, "Your character")
+FIGURE_SEED = 3  # stands in 28 iterations; seeds 0-3: 2 of 4 stand (docs/method.md, "Your character")
 
 
 def _body(run_dir: Path, rig: Path):

@@ -18,7 +18,7 @@ class Parser(argparse.ArgumentParser):
         raise ConfigError(message)
 
 
-_FLAGS = {"from_dir": "--from"}  # library arguments whose flag is not their name
+_FLAGS = {"from_dir": "--from", "map_file": "--map"}  # library arguments whose flag is not their name
 
 
 def flag(field: str) -> str:

@@ -154,7 +154,8 @@ def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
         found = ", ".join(f"{bone}={rig.names[j]}" for bone, j in mapping.items()) or "nothing"
         raise ConfigError(
             f"{rig.source}: not a humanoid skelevo can map: no joint for {', '.join(missing)} "
-            f"(found {found}); name them in a mapping file (--map)"
+            f"(found {found}); name them in a mapping file ({{map_file}})",
+            mentions=("map_file",),
         )
     for side in SIDES:  # each limb a chain, proximal to distal
         for chain in (("Clavicle", "UpperArm", "LowerArm", "Hand"), ("UpperLeg", "LowerLeg", "Foot")):
@@ -163,7 +164,8 @@ def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
                 if not rig.is_below(mapping[lower], mapping[upper]):
                     raise ConfigError(
                         f"{rig.source}: {lower} ({rig.names[mapping[lower]]}) does not hang below "
-                        f"{upper} ({rig.names[mapping[upper]]}); fix the mapping (--map)"
+                        f"{upper} ({rig.names[mapping[upper]]}); fix the mapping ({{map_file}})",
+                        mentions=("map_file",),
                     )
     hips = mapping.get("Spine1", _common_ancestor(rig, mapping["L-UpperLeg"], mapping["R-UpperLeg"]))
     chest = mapping.get("Spine3", _common_ancestor(rig, mapping["L-UpperArm"], mapping["R-UpperArm"]))

@@ -54,8 +54,8 @@ def imported_rig(skeleton_text: str, run_dir: Path) -> dict:
     rig = tomllib.loads(skeleton_text).get("rig")
     if not isinstance(rig, dict) or not {"file", "sha256", "scale", "bones"} <= rig.keys():
         raise ConfigError(
-            f"{run_dir}: its skeleton was not imported from a rig; import one with "
-            "`skelevo skeleton --from FILE` and run with --skeleton on that file"
+            f"{run_dir}: its skeleton was not imported from a rig; import the rig as a skeleton "
+            "(skelevo.rigs.import_rig, or `skelevo skeleton` from the rig file) and run on that"
         )
     return rig
 
