@@ -266,8 +266,10 @@ def generate(
 
     spine3_length = _norm(layout.neck)  # Spine3's origin to C7
     # A rig's spine joints lie along its back, behind the trunk's mass: each trunk bone's
-    # box and centre of mass stay above the mid-hip point, where de Leva's body has them,
-    # wherever its joint is (behind: x below 0). Zero for a de Leva layout.
+    # centre of mass stays above the mid-hip point, where de Leva's body has it, wherever
+    # its joint is (behind: x below 0), and its box reaches from de Leva's front to as far
+    # behind the joint as de Leva's back is behind his (a back to lie on and a chest to lie
+    # face down on). Zero for a de Leva layout.
     behind2 = layout.spine2[0]
     behind3 = behind2 + layout.spine3[0]
     behind_head = behind3 + layout.neck[0]
@@ -294,8 +296,8 @@ def generate(
             "geoms": [
                 {
                     "type": "box",
-                    "pos": _vec(0 - behind2, 0, length("mid_trunk") / 2),
-                    "size": _vec(0.095 * w, 0.14 * s, length("mid_trunk") / 2),
+                    "pos": _vec(0 - behind2 / 2, 0, length("mid_trunk") / 2),
+                    "size": _vec(0.095 * w + abs(behind2) / 2, 0.14 * s, length("mid_trunk") / 2),
                 }
             ],
         },
@@ -310,8 +312,8 @@ def generate(
             "geoms": [
                 {
                     "type": "box",
-                    "pos": _vec(0 - behind3, 0, spine3_length / 2),
-                    "size": _vec(0.10 * w, 0.16 * s, spine3_length / 2),
+                    "pos": _vec(0 - behind3 / 2, 0, spine3_length / 2),
+                    "size": _vec(0.10 * w + abs(behind3) / 2, 0.16 * s, spine3_length / 2),
                 }
             ],
         },
@@ -396,7 +398,7 @@ def generate(
                 joint(f"{prefix}-Ankle", "Ankle", side),
             ),
         ]
-    bones += _head(seg, layout, s, seg_mass("head"), neck, joint, behind_head)
+    bones += _head(seg, layout, stature, s, seg_mass("head"), neck, joint, behind_head)
     for index, bone in enumerate(bones, 1):
         bone["index"] = index
     sex_word = "female" if sex == "female" else "male"
@@ -443,11 +445,14 @@ def _foot(prefix, side, seg, stature, s, w, foot_mass, lay: SideLayout, joint) -
     }
 
 
-def _head(seg, layout: Layout, s, head_mass, neck, joint, behind: float) -> list[dict]:
+def _head(seg, layout: Layout, stature, s, head_mass, neck, joint, behind: float) -> list[dict]:
     head = seg["head"]
     length = layout.head
     com_from_c7 = (1 - head.com_pct / 100) * length
-    sphere_z, radius = 0.144 / 0.244 * length, 0.10 / 0.244 * length  # the male's skull in its segment
+    # The male's skull in its segment: 0.10 / 0.244 of de Leva's length across, its top at
+    # the vertex (a rig's neck joint may sit lower than C7: its skull is not the larger).
+    radius = 0.10 / 0.244 * head.length * stature
+    sphere_z = length - radius
     gyr = [g / 100 * length for g in head.gyration_pct]
     if not neck:
         return [

@@ -304,8 +304,8 @@ TRUNK = ("Spine1", "Spine2", "Spine3", "Neck", "Head")
 
 
 def _balance(document: dict) -> None:
-    """Moves the trunk's mass forward or back (in place) so that the body's centre of
-    mass stands above the ankles (x = 0), as de Leva's bodies have it.
+    """Moves the trunk's centres of mass forward or back (in place) so that the body's
+    centre of mass stands above the ankles (x = 0), as de Leva's bodies have it.
 
     A rig gives joints, not where the mass is: its shoulders often sit several
     centimetres behind the hips, and the arms hanging there put the centre of mass
@@ -322,7 +322,5 @@ def _balance(document: dict) -> None:
         trunk += bone["mass"] if bone["name"] in TRUNK else 0.0
     shift = -moment / trunk
     for bone in document["bones"]:
-        if bone["name"] in TRUNK:
+        if bone["name"] in TRUNK:  # the mass only: the boxes keep de Leva's shape (a back to lie on)
             bone["com"][0] = round(float(bone["com"][0] + shift), 4)
-            for geom in bone["geoms"]:
-                geom["pos"][0] = round(float(geom["pos"][0] + shift), 4)
