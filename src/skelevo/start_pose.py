@@ -100,6 +100,10 @@ CONTACTS: dict[str, tuple[str, ...]] = {  # what each posture puts down, unless 
 
 # The angles the search moves: (role, dof), or "root" for the root's pitch, or "spine".
 FREE_ANGLES = ("root", ("hip", 0), ("hip", 1), ("knee", 0), ("ankle", 0), "spine", ("shoulder", 0), ("elbow", 0))
+# A body whose legs differ (an imported rig's may, by centimetres) cannot put both feet
+# down with the same angles on both sides: the second leg's hip, knee and ankle flexion
+# then also move on their own. Mirrored legs (every de Leva body) search as before.
+ONE_SIDE_ANGLES = (("hip", 0, 1), ("knee", 0, 1), ("ankle", 0, 1))
 START_STEP = 16.0  # degrees, the compass search's first step
 END_STEP = 0.25  # degrees, its last
 CONTACT_SCALE = 0.002  # m, the scale of a part's height (and of the balance margin) in the search's cost
@@ -338,6 +342,22 @@ def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float
     return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
+def free_angles(parts: BodyParts) -> tuple:
+    """Returns the angles a search moves: FREE_ANGLES, and ONE_SIDE_ANGLES for a body
+    whose two legs are not mirror images (bone offsets differing by more than 0.1 mm)."""
+    sk = parts.skeleton
+    if len(sk.feet) != 2:
+        return FREE_ANGLES
+    legs = [[sk.bone(foot), *sk.backward_sequence(foot)] for foot in sk.feet]
+    for left, right in zip(*legs, strict=False):
+        if left is right:  # up to where the legs meet
+            break
+        mirrored = np.array(right.offset) * [1.0, -1.0, 1.0]
+        if np.abs(np.array(left.offset) - mirrored).max() > 1e-4:
+            return FREE_ANGLES + ONE_SIDE_ANGLES
+    return FREE_ANGLES
+
+
 def _inside(point: np.ndarray, polygon: np.ndarray) -> float:
     """Returns how far a point (2,) is inside the convex hull of points (k x 2), m
     (negative outside; for fewer than three points, minus the distance to them)."""
@@ -439,6 +459,9 @@ class _Search:
             elif free == "spine":
                 for name, share in zip(parts.joints["spine"], parts.share(parts.joints["spine"], offset), strict=True):
                     joints[name][0] += share
+            elif len(free) == 3:  # one side's joint only
+                role, dof, side = free
+                joints[parts.joints[role][side]][dof] += offset
             else:
                 role, dof = free
                 for name in parts.joints[role]:
@@ -601,7 +624,7 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
     soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
-    free = tuple(f for f in FREE_ANGLES if f not in fixed)
+    free = tuple(f for f in free_angles(parts) if (f if isinstance(f, str) else f[:2]) not in fixed)
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
     evaluations, failure = 0, ""
@@ -733,7 +756,14 @@ def given_start_rests(
     contacts = list(contacts) if contacts is not None else list(CONTACTS[posture])
     parts = BodyParts(built)
     search = _Search(
-        parts, parts.posture(posture), contacts, FREE_ANGLES, 0.0, 0.0, 0.0, POSTURES[posture].get("trunk_on_legs", 0.0)
+        parts,
+        parts.posture(posture),
+        contacts,
+        free_angles(parts),
+        0.0,
+        0.0,
+        0.0,
+        POSTURES[posture].get("trunk_on_legs", 0.0),
     )
     data = mujoco.MjData(search.model)
     mujoco.mj_setState(search.model, data, settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
