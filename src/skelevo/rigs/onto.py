@@ -74,7 +74,16 @@ def rig_for_run(run_dir: Path, rig_path: Path, skeleton: Skeleton, skeleton_text
     if missing:
         raise ConfigError(f"{rig_path}: has no joint {missing[0]!r} of the run's bone map")
     given = {bone: rig.index(name) for bone, name in imported["bones"].items()}
-    return rig_body(rig, given, sex=skeleton.sex or "male", scale=float(imported["scale"]))
+    body = rig_body(rig, given, sex=skeleton.sex or "male", scale=float(imported["scale"]))
+    rest = rest_origins(skeleton)
+    joints = [(bone, j) for bone, j in body.origins.items() if bone != "Spine1"]  # Spine1 starts at the mid-hip
+    apart = max(float(np.linalg.norm(body.canonical[j][:3, 3] - rest[bone])) for bone, j in joints)
+    if apart > 1e-3:
+        raise ConfigError(
+            f"{run_dir}: its skeleton's joints are {apart * 1000:.1f} mm from where {rig_path} puts them now "
+            "(imported by another version of skelevo?); import the rig again and run on it"
+        )
+    return body
 
 
 def _read(path: Path) -> bytes:
