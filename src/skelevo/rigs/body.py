@@ -14,7 +14,9 @@ Which spine joints bend: of the joints on the path from the hips up to the chest
 the arms branch), the two nearest de Leva's navel and xiphoid heights, as a fraction of
 the hips-to-neck height; the neck is the first joint above the chest, 2 % of stature
 or more above it. Segment masses, centres of mass and radii of gyration are de Leva's
-shares of the given mass and of these lengths (``skelevo.anthropometry``).
+shares of the given mass and of these lengths (``skelevo.anthropometry``); the trunk's
+masses sit in front of the rig's spine joints, where the body balances over its ankles
+(``_balance``; docs/method.md, "Your character").
 """
 
 from __future__ import annotations
@@ -313,14 +315,13 @@ def _balance(document: dict) -> None:
     rig's body drifted 7 cm back in 4 s, a CMU one fell). The trunk's mass, in front
     of the spine in a person, takes the difference."""
     origin: dict[str, np.ndarray] = {}
-    moment = total = trunk = 0.0
+    moment = trunk = 0.0
     for bone in document["bones"]:
         base = origin[bone["parent"]] if bone["parent"] else np.zeros(3)
         origin[bone["name"]] = base + np.asarray(bone["offset"])
         moment += bone["mass"] * (origin[bone["name"]][0] + bone["com"][0])
-        total += bone["mass"]
         trunk += bone["mass"] if bone["name"] in TRUNK else 0.0
     shift = -moment / trunk
     for bone in document["bones"]:
-        if bone["name"] in TRUNK:  # the mass only: the boxes keep de Leva's shape (a back to lie on)
+        if bone["name"] in TRUNK:  # the mass only: the boxes stay (a back to lie on, a chest to lie face down on)
             bone["com"][0] = round(float(bone["com"][0] + shift), 4)
