@@ -44,13 +44,13 @@ def test_mixamo_and_cmu_names_map_onto_table_I_with_the_spine_found_by_structure
         assert names["L-UpperLeg"].endswith("LeftUpLeg") and names["R-Hand"].endswith("RightHand")
 
 
-def test_an_unnamed_rig_maps_from_its_mapping_file_and_says_what_is_missing_without_one(capsys, tmp_path):
+def test_an_unnamed_rig_is_mapped_from_its_tree_as_its_mapping_file_maps_it(capsys, tmp_path):
     text, body = import_rig(FIGURE, map_file=FIGURE_MAP)
     assert 1.4 < body.stature < 1.5  # the Khronos figure is 1.45 m tall, in metres
-    assert main(["skeleton", "--from", str(FIGURE), "--out", str(tmp_path / "f.skeleton.toml")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "no joint for L-UpperArm" in err and "--map" in err
-    assert not (tmp_path / "f.skeleton.toml").exists()
+    out = tmp_path / "f.skeleton.toml"
+    assert main(["skeleton", "--from", str(FIGURE), "--out", str(out)]) == 0
+    assert "guessed from the tree" in capsys.readouterr().out
+    assert tomllib.loads(out.read_text())["bones"] == tomllib.loads(text)["bones"]  # the same body
 
 
 def _bvh_variant(source: Path, out: Path, transform) -> Path:

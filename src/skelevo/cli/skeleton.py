@@ -62,6 +62,7 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
 def _from_rig(args: argparse.Namespace) -> int:
     from skelevo.results import check_writable_file, write_atomic
     from skelevo.rigs import describe, import_rig
+    from skelevo.rigs.mapping import names_map
     from skelevo.skeleton import parse_skeleton
 
     if args.out is None:
@@ -79,7 +80,10 @@ def _from_rig(args: argparse.Namespace) -> int:
         "stature given": "scaled to the stature given",
         "unknown units": "units unknown: scaled to 1.75 m (give --stature)",
     }
-    print(f"skelevo: {args.rig}: {len(body.rig.names)} joints; bones: {describe(body.rig, body.origins)}")
+    guessed = ""
+    if args.map is None and not names_map(body.rig):
+        guessed = " (guessed from the tree, the names say nothing: check it, or give --map)"
+    print(f"skelevo: {args.rig}: {len(body.rig.names)} joints; bones{guessed}: {describe(body.rig, body.origins)}")
     scaled = units.get(body.units, "in " + body.units)
     mass = f"{sk.mass:g} kg" + ("" if args.mass is not None else " (22 x stature squared; give --mass)")
     print(f"skelevo: wrote {out}: {sk.name}, {sk.sex}, {sk.stature:.3f} m ({scaled}), {mass}, {len(sk.bones)} bones")

@@ -21,6 +21,8 @@ import re
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from skelevo.errors import ConfigError
 from skelevo.rigs.reading import Rig
 
@@ -146,7 +148,8 @@ def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
     has them), the hips (Spine1), the chest (Spine3) and the head: from the names, with
     ``given`` (a mapping file's) taking precedence. ConfigError, one line naming the rig,
     for a rig that is not a humanoid or lacks a limb."""
-    mapping = {**names_map(rig), **(given or {})}
+    named = names_map(rig)
+    mapping = {**(named or structure_map(rig)), **(given or {})}
     missing = [f"{side}-{s}" for side in SIDES for s in REQUIRED_SEGMENTS if f"{side}-{s}" not in mapping]
     if "Head" not in mapping:
         missing.append("Head")
@@ -176,6 +179,79 @@ def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
         )
     mapping["Spine1"], mapping["Spine3"] = hips, chest
     return mapping
+
+
+def structure_map(rig: Rig) -> dict[str, int]:
+    """Returns {skelevo bone: rig joint} guessed from the tree alone, for a rig whose names
+    give nothing ({} when the tree is not a humanoid's): the hips are the first joint
+    with three chains below it (two legs, and the spine to a joint with three chains of
+    its own: two arms and the neck); up is hips to chest, forward the way the toes point,
+    left the side the left hand of that frame is on. Each leg's chain is thigh, shin,
+    foot; each arm's the last three joints before its hand's children (a fourth above:
+    the clavicle); the head the neck chain's last joint. Joints at their parent's place
+    (CMU's LHipJoint) are skipped. On the three test rigs it gives what their names or
+    mapping file give, for every bone both name."""
+    position = rig.rest[:, :3, 3]
+    scale = float(np.ptp(position, axis=0).max()) or 1.0
+
+    def chain(j: int) -> list[int]:  # down the longest branch, skipping joints at their parent's place
+        out = []
+        while True:
+            if np.linalg.norm(position[j] - position[rig.parents[j]]) > 0.01 * scale:
+                out.append(j)
+            children = rig.children(j)
+            if not children:
+                return out
+            j = max(children, key=lambda c: (_height(rig, c), -c))
+
+    def branches(j: int) -> list[int]:
+        return [c for c in rig.children(j) if _height(rig, c) >= 1]
+
+    for hips in range(len(rig.names)):
+        below = branches(hips)
+        chests = [c for c in below for k in [c, *_descendants(rig, c)] if len(branches(k)) == 3 and k != hips]
+        if len(below) != 3 or not chests:
+            continue
+        spine = next(c for c in below if chests[0] == c or rig.is_below(chests[0], c))
+        chest = next(k for k in [spine, *_descendants(rig, spine)] if len(branches(k)) == 3)
+        legs = [chain(c) for c in below if c != spine]
+        arms_and_neck = sorted((chain(c) for c in branches(chest)), key=len)
+        neck, arms = arms_and_neck[0], arms_and_neck[1:]
+        if min(len(leg) for leg in legs) < 3 or min(len(arm) for arm in arms) < 3:
+            continue
+        up = position[chest] - position[hips]
+        toe = legs[0][3] if len(legs[0]) > 3 else legs[0][2]
+        forward = position[toe] - position[legs[0][2]]
+        forward -= np.dot(forward, up) / np.dot(up, up) * up
+        left = np.cross(up, forward)
+        head = neck[-1]
+        if not rig.children(head) and len(rig.children(int(rig.parents[head]))) > 1:
+            head = int(rig.parents[head])  # a head-top end beside the eyes: the head is their parent
+        out = {"Spine1": hips, "Spine3": chest, "Head": head}
+        for leg in legs:
+            side = "L" if np.dot(position[leg[0]] - position[hips], left) > 0 else "R"
+            out.update({f"{side}-UpperLeg": leg[0], f"{side}-LowerLeg": leg[1], f"{side}-Foot": leg[2]})
+        for arm in arms:
+            side = "L" if np.dot(position[arm[-1]] - position[chest], left) > 0 else "R"
+            hand = next((k for k in arm if len(rig.children(k)) > 1), arm[-1])  # the fingers branch at the hand
+            k = arm.index(hand)
+            if k < 2:
+                continue
+            out.update({f"{side}-UpperArm": arm[k - 2], f"{side}-LowerArm": arm[k - 1], f"{side}-Hand": hand})
+            if k >= 3:
+                out[f"{side}-Clavicle"] = arm[k - 3]
+        return out
+    return {}
+
+
+def _height(rig: Rig, j: int) -> int:
+    """Returns how many joints the longest chain below j has."""
+    children = rig.children(j)
+    return 1 + max((_height(rig, c) for c in children), default=0) if children else 0
+
+
+def _descendants(rig: Rig, j: int) -> list[int]:
+    return [k for k in range(len(rig.names)) if rig.is_below(k, j)]
 
 
 def _common_ancestor(rig: Rig, a: int, b: int) -> int:
