@@ -150,6 +150,22 @@ def test_the_shipped_crouch_stage_finds_its_key_pose_for_the_body_with_feet_and_
     assert found["adult-male"] != found["adult-female"]
 
 
+def test_prones_stand_has_the_default_boxes_mirrored_front_to_back_as_its_body_faces_minus_x():
+    """Rolled onto its back with the head where it lay, prone's body sits up and crouches
+    facing -x, every other task's +x: its feet slide back toward +x, so B1-B3 reach as far
+    that way as the defaults reach toward -x."""
+    config = load_config(task="prone")
+    stand = stage_config(config, stage_index(config, "stand")).fitness
+    default = load_config().fitness
+    for box in ("feet_box", "hips_box", "head_box"):
+        mirrored, given = getattr(stand, box), getattr(default, box)
+        assert mirrored.x == (-given.x[1], -given.x[0]) and mirrored.y == given.y, box
+    for task in ("crouch", "floor-sit", "supine", "chair"):
+        other = load_config(task=task)
+        last = stage_config(other, len(other.stages) - 1).fitness if other.stages else other.fitness
+        assert (last.feet_box, last.hips_box, last.head_box) == (default.feet_box, default.hips_box, default.head_box)
+
+
 def test_a_stage_after_a_found_key_pose_starts_with_the_tone_holding_the_found_angles():
     config = load_config(task="floor-sit")
     with Evaluator(stage_config(config, 0), threads=1) as crouch:
