@@ -16,7 +16,7 @@ from skelevo.cli import main
 from skelevo.exports.gltf import _glb
 from skelevo.rigs import export_onto, import_rig, read_rig
 from skelevo.rigs.body import rig_body
-from skelevo.rigs.mapping import MAPPABLE
+from skelevo.rigs.mapping import MAPPABLE, REQUIRED_SEGMENTS, SIDES, bone_map, structure_map
 from skelevo.rigs.onto import rig_for_run
 from skelevo.skeleton import parse_skeleton
 
@@ -51,6 +51,14 @@ def test_an_unnamed_rig_is_mapped_from_its_tree_as_its_mapping_file_maps_it(caps
     assert main(["skeleton", "--from", str(FIGURE), "--out", str(out)]) == 0
     assert "guessed from the tree" in capsys.readouterr().out
     assert tomllib.loads(out.read_text())["bones"] == tomllib.loads(text)["bones"]  # the same body
+
+
+def test_the_tree_alone_maps_the_named_rigs_as_their_names_do():
+    for path in (MIXAMO, CMU):
+        rig = read_rig(path)
+        guessed, named = structure_map(rig), bone_map(rig)
+        required = [f"{side}-{s}" for side in SIDES for s in REQUIRED_SEGMENTS] + ["Spine1", "Spine3", "Head"]
+        assert {bone: guessed[bone] for bone in required} == {bone: named[bone] for bone in required}, path
 
 
 def _bvh_variant(source: Path, out: Path, transform) -> Path:
