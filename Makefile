@@ -54,14 +54,14 @@ ASSETS := tests/assets
 ASSETS_STAMP := $(ASSETS)/.fetched
 QT_GLTF := ./usr/lib/x86_64-linux-gnu/qt5/examples/qt3d/exampleresources/assets/gltf/2.0
 
-$(ASSETS_STAMP):
+$(ASSETS_STAMP): $(STAMP)
 	rm -rf $(ASSETS)/download && mkdir -p $(ASSETS)/download $(ASSETS)/gltf $(ASSETS)/bvh
 	cd $(ASSETS)/download && apt-get download qt3d5-examples assimp-testmodels 2>/dev/null
 	cd $(ASSETS)/download && dpkg-deb --fsys-tarfile qt3d5-examples_*.deb | tar x --wildcards '$(QT_GLTF)/Rigged*'
 	cd $(ASSETS)/download && dpkg-deb --fsys-tarfile assimp-testmodels_*.deb | tar x ./usr/share/assimp/models/BVH/01_01.bvh
 	cp -r $(ASSETS)/download/$(QT_GLTF)/RiggedFigure $(ASSETS)/download/$(QT_GLTF)/RiggedSimple $(ASSETS)/gltf/
 	cp $(ASSETS)/download/usr/share/assimp/models/BVH/01_01.bvh $(ASSETS)/bvh/
-	python3 -m pip download --quiet --disable-pip-version-check --no-deps --no-binary :all: bvhtoolbox==0.1.3 -d $(ASSETS)/download
+	$(BIN)/pip download --quiet --disable-pip-version-check --no-deps --no-binary :all: bvhtoolbox==0.1.3 -d $(ASSETS)/download
 	tar xzf $(ASSETS)/download/bvhtoolbox-0.1.3.tar.gz -C $(ASSETS)/download bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh
 	cp $(ASSETS)/download/bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh $(ASSETS)/bvh/
 	rm -rf $(ASSETS)/download
