@@ -96,13 +96,7 @@ def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _order(rig: Rig) -> list[int]:
     """Returns the joints, every parent before its children."""
-    depth = np.zeros(len(rig.names), int)
-    for j in range(len(rig.names)):
-        k = j
-        while rig.parents[k] >= 0:
-            k = int(rig.parents[k])
-            depth[j] += 1
-    return sorted(range(len(rig.names)), key=lambda j: (depth[j], j))
+    return sorted(range(len(rig.names)), key=lambda j: (rig.depth(j), j))
 
 
 def _axes(rig: Rig, mapping: dict[str, int]) -> np.ndarray:

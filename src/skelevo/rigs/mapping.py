@@ -70,13 +70,6 @@ def name_parts(name: str) -> tuple[str | None, str]:
     return side, re.sub(r"[^a-z0-9]", "", short.lower())
 
 
-def _depth(rig: Rig, j: int) -> int:
-    depth = 0
-    while rig.parents[j] >= 0:
-        j, depth = int(rig.parents[j]), depth + 1
-    return depth
-
-
 def names_map(rig: Rig) -> dict[str, int]:
     """Returns {skelevo bone: rig joint} for the limb segments and the head its names give.
 
@@ -88,7 +81,7 @@ def names_map(rig: Rig) -> dict[str, int]:
 
     def first(side: str | None, words: tuple[str, ...]) -> int | None:
         hits = [j for word in words for j in found.get((side, word), [])]
-        return min(hits, key=lambda j: _depth(rig, j)) if hits else None
+        return min(hits, key=rig.depth) if hits else None
 
     out: dict[str, int] = {}
     for side in SIDES:

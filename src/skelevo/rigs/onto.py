@@ -19,8 +19,6 @@ from __future__ import annotations
 import base64
 import copy
 import hashlib
-import json
-import struct
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -383,20 +381,7 @@ def written_locals(rig: Rig, world: np.ndarray) -> tuple[np.ndarray, dict[int, t
 def world_from_locals(rig: Rig, local: np.ndarray) -> np.ndarray:
     """Returns world transforms (frames, n, 4, 4) from local ones, parents first."""
     world = np.empty_like(local)
-    for j in sorted(range(len(rig.names)), key=lambda j: _depth(rig, j)):
+    for j in sorted(range(len(rig.names)), key=rig.depth):
         parent = rig.parents[j]
         world[:, j] = (world[:, parent] if parent >= 0 else rig.root_parents[j]) @ local[:, j]
     return world
-
-
-def _depth(rig: Rig, j: int) -> int:
-    depth = 0
-    while rig.parents[j] >= 0:
-        j, depth = int(rig.parents[j]), depth + 1
-    return depth
-
-
-def glb_document(data: bytes) -> dict:
-    """Returns the JSON document of a .glb."""
-    length = struct.unpack_from("<I", data, 12)[0]
-    return json.loads(data[20 : 20 + length])

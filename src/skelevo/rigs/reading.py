@@ -67,6 +67,13 @@ class Rig:
                 return True
         return False
 
+    def depth(self, j: int) -> int:
+        """Returns how many joints are above joint j."""
+        depth = 0
+        while self.parents[j] >= 0:
+            j, depth = int(self.parents[j]), depth + 1
+        return depth
+
     def local(self, j: int) -> np.ndarray:
         """Returns joint j's rest transform relative to its parent (a root: to the node it hangs from)."""
         parent = self.rest[self.parents[j]] if self.parents[j] >= 0 else self.root_parents[j]
