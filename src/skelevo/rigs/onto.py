@@ -284,10 +284,9 @@ def bvh_onto(motion: RigMotion) -> str:
         )
         end_sites = {}
         rest_rotation = rig.rest[:, :3, :3]
-    # BVH rotations: each joint's world rotation relative to its rest one, made local.
-    world = _rotation(
-        motion.world[:, :, :3, :3] @ np.linalg.inv(rest_rotation)[None] / _scales(rig)[None, :, None, None]
-    )
+    # BVH rotations: each joint's world rotation relative to its rest one (the scales
+    # cancel), made local.
+    world = _rotation(motion.world[:, :, :3, :3] @ np.linalg.inv(rest_rotation)[None])
     parents = np.maximum(rig.parents, 0)
     local = np.where(rig.parents[None, :, None, None] >= 0, np.swapaxes(world[:, parents], -1, -2) @ world, world)
     lines = ["HIERARCHY"]
@@ -329,11 +328,6 @@ def bvh_onto(motion: RigMotion) -> str:
     lines.extend(["MOTION", f"Frames: {len(local)}", f"Frame Time: {1.0 / motion.fps:.9f}"])
     lines.extend(_numbers(row) for row in np.stack(columns, axis=1))
     return "\n".join(lines) + "\n"
-
-
-def _scales(rig: Rig) -> np.ndarray:
-    """Returns each joint's world scale at rest (1 for a BVH)."""
-    return np.cbrt(np.abs(np.linalg.det(rig.rest[:, :3, :3])))
 
 
 def _numbers(values) -> str:
