@@ -228,6 +228,9 @@ def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_p
     for pose in ("rest", "last"):  # Blender calls an unnamed node <index> Node_<index>, skelevo node<index>
         report[pose] = {name.replace("Node_", "node"): z for name, z in report[pose].items()}
     _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
+    report = _blender(files[".bvh"])  # its joints as a BVH: the same names, the same last frame
+    assert set(report["bones"]) == set(read_rig(FIGURE).names)
+    _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
 
 
 FIGURE_SEED = 3  # stands in 28 iterations; seeds 0-3: 2 of 4 stand (docs/method.md, "Your character")
