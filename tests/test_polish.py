@@ -9,7 +9,7 @@ import pytest
 import skelevo
 from skelevo.cli import main
 from skelevo.experiment import evolve
-from skelevo.polish import polish
+from skelevo.polish import mutate_some, polish
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def standing_population(evaluator, config):
 
 def test_polish_never_lets_a_skeleton_fall_nor_need_more_help(evaluator, standing_population):
     population, impulse = standing_population
-    polished = polish(evaluator, evaluator.plan, population, impulse, 3, 0.3, np.random.default_rng(0))
+    polished = polish(evaluator, evaluator.plan, population, impulse, 3, 0.3, 3, np.random.default_rng(0))
     again = evaluator(polished.population)
     assert again.standing.all()
     assert np.array_equal(again.impulse_bw, polished.impulse)
@@ -55,3 +55,13 @@ def test_polish_of_a_staged_task_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--polish" in err[0]
     assert not (tmp_path / "run").exists()
+
+
+def test_a_polish_clone_moves_only_the_genes_it_was_asked_to():
+    parent = np.linspace(1.0, 2.0, 11)
+    clones = mutate_some(np.random.default_rng(0), parent, 50, np.full(11, 0.5), 3)
+    assert clones.shape == (50, 11)
+    assert np.all(np.count_nonzero(clones != parent, axis=1) == 3)
+    assert np.all(
+        np.count_nonzero(mutate_some(np.random.default_rng(0), parent, 5, np.full(11, 0.5), 11) != parent, axis=1) == 11
+    )

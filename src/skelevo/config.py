@@ -403,6 +403,9 @@ class EvolutionConfig(_Section):
     is kept only if it stands and needs less. 0: none (the paper)."""
     polish_sigma: PositiveFloat = 0.3
     """Polish's mutation standard deviation as a fraction of each bone's interval width."""
+    polish_genes: Annotated[int, Field(ge=1, le=10_000)] = 3
+    """How many genes, drawn at random, each polish clone's mutation moves (all of them
+    when at least the genome's length)."""
     optimizer: OptimizerName = "paper"
     """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
     per iteration. 'random': uniform random search, 'population' genomes per iteration.

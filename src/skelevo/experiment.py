@@ -417,7 +417,14 @@ def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Sa
     impulse = last.skeletons["impulse_bw"]
     rng = np.random.default_rng([config.seed, 3])
     polished = polish(
-        evaluator, evaluator.scene.plan, last.forces, impulse, evolution.polish, evolution.polish_sigma, rng
+        evaluator,
+        evaluator.scene.plan,
+        last.forces,
+        impulse,
+        evolution.polish,
+        evolution.polish_sigma,
+        evolution.polish_genes,
+        rng,
     )
     before, after = impulse[last.best], polished.impulse[polished.best]
     say(

@@ -3,11 +3,17 @@
 After a run succeeds, ``evolution.polish`` more iterations of the paper's own operators
 (ranking, elitism, cloning of the best, Gaussian mutation) run among the standing
 population with another ranking: by the external impulse the motion needs (a multiple
-of body weight x 1 s), lowest first, instead of by Psi (0 for all of them). A mutated
-clone replaces the member it was meant to replace only if it still stands and needs
-less external impulse than that member, so every skeleton keeps standing and no
-member's need grows. A genome's external impulse is known without simulating it
-(chi x the sum of its impulses / body weight); whether it stands is simulated.
+of body weight x 1 s), lowest first, instead of by Psi (0 for all of them). Two changes
+to the operators, both measured (docs/method.md, "Polish"): an iteration's eta - 1
+clones are evaluated one after another, each a clone of the member needing least help
+at that moment, so an improvement is built on at once; and each clone's mutation moves
+only a few of its genes (``evolution.polish_genes``, drawn at random): the least help
+lies where some impulses are at their upper bound and the rest at their lower one, and
+near it a clone that moves every gene at once almost always falls. A clone replaces the
+member needing most help only if it still stands and needs less external impulse than
+that member, so every skeleton keeps standing and no member's need grows. A genome's
+external impulse is known without simulating it (chi x the sum of its impulses / body
+weight); whether it stands is simulated.
 """
 
 from __future__ import annotations
@@ -24,8 +30,8 @@ from skelevo.impulses import ImpulsePlan
 
 @dataclass(frozen=True)
 class PolishStep:
-    """One polish iteration: 0-based members replaced (accepted clones), and afterwards
-    the impulse of every member, (population,) x body weight x 1 s."""
+    """One polish iteration: 0-based members replaced by accepted clones (each once,
+    ascending), and afterwards the impulse of every member, (population,) x body weight x 1 s."""
 
     iteration: int  # 1-based, counted from the first polish iteration
     evaluations: int
@@ -54,34 +60,47 @@ def polish(
     impulse: np.ndarray,
     iterations: int,
     sigma: float,
+    genes: int,
     rng: np.random.Generator,
     on_step: Callable[[PolishStep], None] | None = None,
 ) -> PolishResult:
     """Returns the population after ``iterations`` polish iterations.
 
     population: (eta x n_genes) genomes that all stand, N·s. impulse: (eta,) their external
-    impulse, x body weight x 1 s. sigma: mutation sd as a fraction of each interval.
-    Each iteration the eta - 1 members needing most impulse are replaced by mutated clones
-    of the one needing least, where the clone stands and needs less impulse than they do.
+    impulse, x body weight x 1 s. sigma: mutation sd as a fraction of each interval;
+    genes: how many genes each clone's mutation moves (all of them when >= n_genes).
+    Each iteration evaluates eta - 1 clones one after another: a mutated clone of the
+    member needing least impulse replaces the member needing most where the clone stands
+    and needs less impulse than that member.
     """
     population, impulse = population.copy(), np.asarray(impulse, dtype=float).copy()
     width = plan.beta - plan.alpha
     result = PolishResult(population, impulse, int(operators.rank(impulse)[0]))
     for iteration in range(1, iterations + 1):
-        order = operators.rank(impulse)
-        best, targets = int(order[0]), np.sort(order[1:])
-        clones = operators.clip(
-            operators.mutate(rng, np.repeat(population[best : best + 1], len(targets), axis=0), sigma * width),
-            plan.alpha,
-            plan.beta,
-        )
-        fitness = evaluate(clones)
-        better = fitness.standing & (fitness.impulse_bw < impulse[targets])
-        population[targets[better]] = clones[better]
-        impulse[targets[better]] = fitness.impulse_bw[better]
-        step = PolishStep(iteration, len(clones), tuple(int(i) for i in targets[better]), impulse.copy())
+        replaced = set()
+        for _ in range(len(population) - 1):  # one clone at a time: each of the best so far
+            order = operators.rank(impulse)
+            best, worst = int(order[0]), int(order[-1])
+            clone = operators.clip(mutate_some(rng, population[best], 1, sigma * width, genes), plan.alpha, plan.beta)
+            fitness = evaluate(clone)
+            if fitness.standing[0] and fitness.impulse_bw[0] < impulse[worst]:
+                population[worst], impulse[worst] = clone[0], fitness.impulse_bw[0]
+                replaced.add(worst)
+        step = PolishStep(iteration, len(population) - 1, tuple(sorted(replaced)), impulse.copy())
         result.steps.append(step)
         if on_step is not None:
             on_step(step)
     result.population, result.impulse, result.best = population, impulse, int(operators.rank(impulse)[0])
     return result
+
+
+def mutate_some(rng: np.random.Generator, parent: np.ndarray, n: int, sigma: np.ndarray, genes: int) -> np.ndarray:
+    """Returns n clones of the parent (n_genes,), each with Gaussian noise of sd sigma
+    (n_genes,) on ``genes`` of its genes drawn at random (every gene when genes >= n_genes)."""
+    step = operators.mutate(rng, np.zeros((n, len(parent))), sigma)
+    if genes < len(parent):
+        moved = np.zeros(step.shape, dtype=bool)
+        for row in moved:
+            row[rng.choice(len(parent), genes, replace=False)] = True
+        step = np.where(moved, step, 0.0)
+    return parent + step
