@@ -179,7 +179,7 @@ def structure_map(rig: Rig) -> dict[str, int]:
     give nothing ({} when the tree is not a humanoid's): the hips are the first joint
     with three chains below it (two legs, and the spine to a joint with three chains of
     its own: two arms and the neck); up is hips to chest, forward the way the toes point,
-    left the side the left hand of that frame is on. Each leg's chain is thigh, shin,
+    left their cross product (x forward, y left, z up). Each leg's chain is thigh, shin,
     foot; each arm's the last three joints before its hand's children (a fourth above:
     the clavicle); the head the neck chain's last joint. Joints at their parent's place
     (CMU's LHipJoint) are skipped. On the three test rigs it gives what their names or
@@ -202,10 +202,10 @@ def structure_map(rig: Rig) -> dict[str, int]:
 
     for hips in range(len(rig.names)):
         below = branches(hips)
-        chests = [c for c in below for k in [c, *_descendants(rig, c)] if len(branches(k)) == 3 and k != hips]
-        if len(below) != 3 or not chests:
+        with_chest = [c for c in below if any(len(branches(k)) == 3 for k in [c, *_descendants(rig, c)])]
+        if len(below) != 3 or len(with_chest) != 1:
             continue
-        spine = next(c for c in below if chests[0] == c or rig.is_below(chests[0], c))
+        spine = with_chest[0]
         chest = next(k for k in [spine, *_descendants(rig, spine)] if len(branches(k)) == 3)
         legs = [chain(c) for c in below if c != spine]
         arms_and_neck = sorted((chain(c) for c in branches(chest)), key=len)
