@@ -27,8 +27,9 @@ import mujoco
 import numpy as np
 
 from skelevo.errors import ConfigError
-from skelevo.exports.bvh import euler_angles
+from skelevo.exports.bvh import _numbers, euler_angles
 from skelevo.exports.gltf import _glb
+from skelevo.exports.pose_track import _sign_continuous
 from skelevo.rigs.body import RigBody, rig_body
 from skelevo.rigs.reading import Rig, read_rig
 from skelevo.skeleton import Skeleton
@@ -143,8 +144,8 @@ def _rotation(linear: np.ndarray) -> np.ndarray:
 
 
 def _quaternions(rotations: np.ndarray) -> np.ndarray:
-    """Returns unit quaternions (..., 4) as (x, y, z, w) of rotation matrices (..., 3, 3),
-    sign-continuous along the first axis."""
+    """Returns unit quaternions (frames, 4) as (x, y, z, w) of rotation matrices
+    (frames, 3, 3), sign-continuous from frame to frame."""
     r = rotations
     w = np.sqrt(np.maximum(0.0, 1 + r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2])) / 2
     x = np.sqrt(np.maximum(0.0, 1 + r[..., 0, 0] - r[..., 1, 1] - r[..., 2, 2])) / 2
@@ -155,9 +156,7 @@ def _quaternions(rotations: np.ndarray) -> np.ndarray:
     z = np.copysign(z, r[..., 1, 0] - r[..., 0, 1])
     q = np.stack([x, y, z, w], axis=-1)
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    for f in range(1, len(q)):
-        q[f] *= np.where(np.sum(q[f] * q[f - 1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    return q
+    return _sign_continuous(q[:, None])[:, 0]
 
 
 # --- glTF -------------------------------------------------------------------------------
@@ -169,14 +168,7 @@ def _joined_binary(rig: Rig, document: dict) -> bytearray:
     source = Path(rig.source)
     blob = bytearray()
     starts = []
-    for buffer in document.get("buffers", []):
-        uri = buffer.get("uri")
-        if uri is None:
-            data = rig.gltf.binary
-        elif uri.startswith("data:"):
-            data = base64.b64decode(uri.split(",", 1)[1])
-        else:
-            data = _read(source.parent / uri)
+    for buffer, data in zip(document.get("buffers", []), rig.gltf.buffers, strict=True):  # read with the rig
         blob += b"\0" * (-len(blob) % 4)
         starts.append(len(blob))
         blob += data[: buffer["byteLength"]]
@@ -328,10 +320,6 @@ def bvh_onto(motion: RigMotion) -> str:
     lines.extend(["MOTION", f"Frames: {len(local)}", f"Frame Time: {1.0 / motion.fps:.9f}"])
     lines.extend(_numbers(row) for row in np.stack(columns, axis=1))
     return "\n".join(lines) + "\n"
-
-
-def _numbers(values) -> str:
-    return " ".join(f"{v:.6f}".rstrip("0").rstrip(".") if abs(v) > 5e-7 else "0" for v in values)
 
 
 def joint_error(motion: RigMotion, posed: np.ndarray) -> float:

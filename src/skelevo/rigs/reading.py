@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from skelevo.errors import ConfigError
+from skelevo.exports.pose_track import quat_to_matrix
 
 RIG_SUFFIXES = (".glb", ".gltf", ".bvh")
 
@@ -82,11 +83,12 @@ class Rig:
 
 @dataclass(frozen=True)
 class GltfPayload:
-    """What writing a glTF rig back needs: its JSON document, binary chunk (a .glb's, or
-    a .gltf's buffers joined), and each joint's node index."""
+    """What writing a glTF rig back needs: its JSON document, the data of each of its
+    buffers (a .glb's binary chunk, a .gltf's files or data URIs), and each joint's node
+    index."""
 
     document: dict
-    binary: bytes
+    buffers: tuple[bytes, ...]
     nodes: tuple[int, ...]
 
 
@@ -215,14 +217,7 @@ def _accessor(document: dict, buffers: list[bytes], k: int) -> np.ndarray:
 def _node_matrix(node: dict) -> np.ndarray:
     if "matrix" in node:
         return np.array(node["matrix"], float).reshape(4, 4).T  # glTF matrices are column-major
-    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
-    rotation = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    rotation = quat_to_matrix(np.asarray(node.get("rotation", (0.0, 0.0, 0.0, 1.0)), float))  # (x, y, z, w)
     m = np.eye(4)
     m[:3, :3] = rotation * np.asarray(node.get("scale", (1.0, 1.0, 1.0)), float)
     m[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
@@ -272,7 +267,7 @@ def _gltf_rig(document: dict, buffers: list[bytes], source: str, fail) -> Rig:
         points=points,
         point_joints=point_joints,
         point_weights=point_weights,
-        gltf=GltfPayload(document=document, binary=buffers[0] if buffers else b"", nodes=tuple(joint_nodes)),
+        gltf=GltfPayload(document=document, buffers=tuple(buffers), nodes=tuple(joint_nodes)),
     )
 
 
