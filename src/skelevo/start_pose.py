@@ -633,7 +633,19 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
         pose = search.pose(search.run())
         evaluations += search.evaluations
         heights, overlap, inside = search.measure(pose)
-        if heights.max() > KINEMATIC_TOLERANCE or overlap > OVERLAP_SLACK or inside < 0:
+        shared = tuple(f for f in free if isinstance(f, str) or len(f) == 2)
+        if not _placed(heights, overlap, inside) and shared != free:
+            # Legs that differ: the search over both sides' angles at once can stall where a
+            # one-side move traded one part for another (the CMU rig lying supine: the left
+            # ankle at its limit, the back 13 mm up). Search the shared angles first, as for
+            # a mirrored body (the legs' few centimetres leave every part within about a
+            # millimetre), then every angle from there.
+            first = _Search(parts, template, contacts, shared, lean, margin, clearance, soft)
+            search = _Search(parts, first.pose(first.run()), contacts, free, lean, margin, clearance, soft)
+            pose = search.pose(search.run())
+            evaluations += first.evaluations + search.evaluations
+            heights, overlap, inside = search.measure(pose)
+        if not _placed(heights, overlap, inside):
             worst = search.items[int(heights.argmax())].label
             failure = failure or (
                 f"the closest pose leaves {worst} {heights.max():.3f} m up, overlaps bones by "
@@ -658,6 +670,12 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
         f"start.contacts: cannot put {', '.join(contacts)} down from {name} for skeleton "
         f"{built.skeleton.name!r}: {failure}"
     )
+
+
+def _placed(heights: np.ndarray, overlap: float, inside: float) -> bool:
+    """Returns whether a searched pose (``_Search.measure``) has every part down, no bones
+    overlapping and the centre of mass over the support: worth settling in physics."""
+    return heights.max() <= KINEMATIC_TOLERANCE and overlap <= OVERLAP_SLACK and inside >= 0
 
 
 def _settle(search: _Search, pose: PoseConfig, config: Config) -> tuple[np.ndarray, dict[str, float], float] | str:
