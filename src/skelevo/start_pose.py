@@ -628,23 +628,25 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
     evaluations, failure = 0, ""
-    for margin, clearance in ATTEMPTS:
-        search = _Search(parts, template, contacts, free, lean, margin, clearance, soft)
+    # Legs that differ: the search over both sides' angles at once can stall where a
+    # one-side move traded one part for another (the CMU rig lying supine: the left ankle
+    # at its limit, the back 13 mm up), or find a pose that does not rest (lying prone at
+    # 1.70 m: a hand sinks onto a thigh). When every attempt fails so, each is tried again
+    # searching the shared angles first, as for a mirrored body (the legs' few centimetres
+    # leave every part within about a millimetre), then every angle from there. Mirrored
+    # legs, and poses the first way finds, are searched exactly as before.
+    shared = tuple(f for f in free if isinstance(f, str) or len(f) == 2)
+    ways = (False, True) if shared != free else (False,)
+    for shared_first, (margin, clearance) in itertools.product(ways, ATTEMPTS):
+        if shared_first:
+            first = _Search(parts, template, contacts, shared, lean, margin, clearance, soft)
+            search = _Search(parts, first.pose(first.run()), contacts, free, lean, margin, clearance, soft)
+            evaluations += first.evaluations
+        else:
+            search = _Search(parts, template, contacts, free, lean, margin, clearance, soft)
         pose = search.pose(search.run())
         evaluations += search.evaluations
         heights, overlap, inside = search.measure(pose)
-        shared = tuple(f for f in free if isinstance(f, str) or len(f) == 2)
-        if not _placed(heights, overlap, inside) and shared != free:
-            # Legs that differ: the search over both sides' angles at once can stall where a
-            # one-side move traded one part for another (the CMU rig lying supine: the left
-            # ankle at its limit, the back 13 mm up). Search the shared angles first, as for
-            # a mirrored body (the legs' few centimetres leave every part within about a
-            # millimetre), then every angle from there.
-            first = _Search(parts, template, contacts, shared, lean, margin, clearance, soft)
-            search = _Search(parts, first.pose(first.run()), contacts, free, lean, margin, clearance, soft)
-            pose = search.pose(search.run())
-            evaluations += first.evaluations + search.evaluations
-            heights, overlap, inside = search.measure(pose)
         if not _placed(heights, overlap, inside):
             worst = search.items[int(heights.argmax())].label
             failure = failure or (
