@@ -9,14 +9,18 @@ import pytest
 from conftest import require_tool
 
 from skelevo.experiment import load_config
+from skelevo.fitness import distance_to_box
 from skelevo.model import build_model
 from skelevo.rigs import import_rig
 from skelevo.skeleton import load_skeleton
+from skelevo.stages import stage_config, stage_evaluator
 from skelevo.start_pose import BodyParts, find_start_pose, free_angles
 
 ROOT = Path(__file__).resolve().parent.parent
 ASSETS = ROOT / "tests" / "assets"
 CMU = ASSETS / "bvh" / "01_01.bvh"
+FIGURE = ASSETS / "gltf" / "RiggedFigure" / "RiggedFigure.gltf"
+FIGURE_MAP = ROOT / "docs" / "examples" / "RiggedFigure.map.toml"
 
 
 @pytest.fixture(autouse=True)
@@ -78,3 +82,38 @@ def test_the_cmu_rig_lies_prone_with_chest_head_and_knees_down_and_no_hand_in_a_
     assert {"Spine3", "Head", "L-UpperLeg", "R-UpperLeg"} <= _on_the_floor(model, data)
     # Face down: the chest's forward axis points at the floor.
     assert data.xmat[model.body("Spine3").id].reshape(3, 3)[2, 0] < -0.95
+
+
+@pytest.fixture(scope="module")
+def figure(tmp_path_factory):
+    """Returns the Khronos figure's skeleton file (19 unnamed joints, its mapping file)."""
+    path = tmp_path_factory.mktemp("figure") / "figure.skeleton.toml"
+    path.write_text(import_rig(FIGURE, map_file=FIGURE_MAP)[0])
+    return str(path)
+
+
+def test_the_khronos_figures_own_crouch_meets_the_crouch_stage_goal_of_every_task(figure):
+    # The crouch stage's key pose is found for the body (feet flat, hands down, at rest);
+    # the figure's legs (42 % of its stature) put its hip centres there at 0.182 of its
+    # standing hip height, under the goal's 0.19 as first written: no vector could reach it.
+    config = load_config(task="floor-sit", skeleton=figure)
+    with stage_evaluator(config, 0, threads=1) as evaluator:
+        scene, goal = evaluator.scene, evaluator.goal
+        built = scene.built
+        stage = stage_config(config, 0)
+        key = find_start_pose(built, stage, "crouch", ["feet", "hands"])
+        qpos = key.settled_state[1 : 1 + scene.model.nq]
+        goal.reader.pose(qpos)
+        for part, (lo, hi) in goal.regions.items():
+            assert distance_to_box(goal.reader.points(part), lo, hi).max() == 0.0, part
+        for part in goal.contacts:
+            assert goal.reader.floor_gaps(part).max() <= goal.tolerance, part
+        hips = goal.reader.points("hips")[..., 2].mean()
+        assert 0.17 < hips / built.standing_hip_height < 0.19  # the figure's crouch is that deep
+
+    # Every task's crouch stage asks the same of the hips.
+    crouches = []
+    for task in ("floor-sit", "supine", "prone"):
+        stages = load_config(task=task, skeleton=figure).stages
+        crouches.append(next(s for s in stages if s.name == "crouch").goal.regions()["hips"])
+    assert all(c == crouches[0] for c in crouches)
