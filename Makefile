@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test install clean blender tools assets
+.PHONY: run test install clean blender tools assets blender-extension
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -68,6 +68,11 @@ $(ASSETS_STAMP): $(STAMP)
 	touch $(ASSETS_STAMP)
 
 assets: $(ASSETS_STAMP)
+
+# skelevo inside Blender: the extension (blender/extension) as the zip Blender installs
+# (Edit > Preferences > Get Extensions > Install from Disk), build/skelevo-<version>.zip.
+blender-extension:
+	$(PYTHON) blender/build.py build
 
 clean:
 	rm -rf $(VENV) .venv-blender tools/node_modules $(VIEW3D) build src/*.egg-info .pytest_cache $(ASSETS)

@@ -349,3 +349,20 @@ def test_export_of_a_directory_that_is_not_a_run_is_one_line_and_exit_two(tmp_pa
     status = main(["export", str(tmp_path)])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "result.json" in err
+
+
+def test_an_animation_tools_frame_rate_is_exported_and_nonsense_rates_are_refused(run_dir, tmp_path, capsys):
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)  # the module's run keeps its 30 fps files
+    assert main(["export", str(copy), "--fps", "24"]) == 0  # film's rate, as a Blender scene has by default
+    gltf, binary = read_glb(copy / "best.glb")
+    times, _ = glb_joint_positions(gltf, binary)
+    motion = replay(copy)
+    assert np.allclose(times, np.arange(len(frames_at(motion, 24))) / 24, atol=1e-6)
+    duration = (len(motion.qpos) - 1) * motion.timestep
+    assert times[-1] <= duration < times[-1] + 1 / 24
+    capsys.readouterr()
+    for rate in ("0", "241"):
+        assert main(["export", str(copy), "--fps", rate]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--fps" in err and "1 to 240" in err

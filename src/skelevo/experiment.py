@@ -617,8 +617,8 @@ def export(
     population: bool = False,
 ) -> Export:
     """Writes one member's motion (1-based; default the best) at ``iteration`` (1-based;
-    default the last) as best.bvh and best.glb in the run directory at ``fps`` (30 or
-    60), or with ``population`` every member side by side as population-<iteration>.glb."""
+    default the last) as best.bvh and best.glb in the run directory at ``fps`` (1 to
+    240), or with ``population`` every member side by side as population-<iteration>.glb."""
     from skelevo.exports import export_motion, export_population
 
     if population and member is not None:

@@ -15,7 +15,7 @@ def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
         help="write a member's whole motion as best.bvh and best.glb in the run directory",
         parents=[parents["member"]],
     )
-    ex.add_argument("--fps", type=int, choices=(30, 60), default=30)
+    ex.add_argument("--fps", type=int, default=30, help="frames per second, 1 to 240 (default 30)")
     ex.add_argument(
         "--population", action="store_true", help="instead: every member of the iteration, side by side, as one .glb"
     )

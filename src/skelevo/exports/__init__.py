@@ -22,7 +22,15 @@ from skelevo.motion import Replayed, RunSimulations, frames_at, replay_members, 
 from skelevo.record import RunRecord
 from skelevo.results import write_atomic
 
-FRAME_RATES = (30, 60)  # frames per second the exports offer
+MAX_FPS = 240  # frames per second; the default physics (4 ms steps, 250 Hz) has nothing finer
+
+
+def check_fps(fps: int) -> None:
+    """ConfigError unless ``fps`` is a whole number of frames per second, 1 to MAX_FPS:
+    an animation tool's scene rate (24, 25, 30, 60...). Each frame is the nearest physics
+    step, at most half a step (2 ms) off."""
+    if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FPS:
+        raise ConfigError(f"expected a whole number of frames per second, 1 to {MAX_FPS}, found {fps}", field="fps")
 
 
 @dataclass(frozen=True)
@@ -40,8 +48,7 @@ def motion_tracks(run_dir: Path, members: list[int | None], iteration: int | Non
     """Returns ([(pose track, motion) per member], the skeleton's bones) of some members
     of the population (1-based; None: the best) at an iteration (1-based; default the
     last) of a finished run, replayed in one batch."""
-    if fps not in FRAME_RATES:
-        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    check_fps(fps)
     replayed = replay_members(run_dir, members, iteration)
     built = replayed.scene.built
     return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
@@ -51,8 +58,7 @@ def motion_frames(run_dir: Path, member: int | None = None, iteration: int | Non
     """Returns (qpos at fps (frames x nq), the built model, the motion) of one member's
     whole motion (1-based; default the best) at an iteration (1-based; default the last);
     of a staged run, the best of each stage in sequence."""
-    if fps not in FRAME_RATES:
-        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    check_fps(fps)
     if RunRecord.load(run_dir).stages:
         if member is not None or iteration is not None:
             raise ConfigError(
@@ -119,8 +125,7 @@ def export_populations(
     files); returns one Export each and the replay (its scene and goal)."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    if fps not in FRAME_RATES:
-        raise ConfigError(f"expected one of {', '.join(map(str, FRAME_RATES))}, found {fps}", field="fps")
+    check_fps(fps)
     n = RunRecord.load(run_dir).population
     replayed = replay_pairs(
         run_dir, [(i, k) for i in iterations for k in range(1, n + 1)], threads, simulations=simulations

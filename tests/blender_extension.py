@@ -1,0 +1,146 @@
+"""Blender's side of tests/test_blender_extension.py: installs and enables the extension zip,
+imports a rig with Blender's glTF importer, cancels one learning midway, learns the
+default task with the panel's operator, then replays the same rig, task and seed with the
+skelevo command line (`skeleton --from`, `run`, `export --onto`) and reads its glb with
+Blender's importer. Prints one JSON report (Blender world, Z up, metres).
+
+    .venv-blender/bin/python tests/blender_extension.py ZIP RIG SKELEVO RUNS_FOLDER SEED
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import bpy
+
+
+def scene_state() -> dict:
+    """What a cancelled run must leave as it was."""
+    view_layer = bpy.context.view_layer
+    return {
+        "objects": sorted(
+            (o.name, o.type, [round(v, 6) for v in o.matrix_world.translation]) for o in bpy.data.objects
+        ),
+        "actions": sorted(a.name for a in bpy.data.actions),
+        "assigned": {
+            o.name: o.animation_data.action.name
+            for o in bpy.data.objects
+            if o.animation_data and o.animation_data.action
+        },
+        "selected": sorted(o.name for o in view_layer.objects if o.select_get()),
+        "active": view_layer.objects.active.name,
+        "frame": bpy.context.scene.frame_current,
+    }
+
+
+def heads(armature, bones, frame: int) -> dict[str, list[float]]:
+    bpy.context.scene.frame_set(frame)
+    world = armature.matrix_world
+    return {name: list(world @ armature.pose.bones[name].head) for name in bones}
+
+
+def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    installed = bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)
+    module = next(name for name in bpy.context.preferences.addons.keys() if name.endswith(".skelevo"))
+    extension = sys.modules[module]
+    preferences = bpy.context.preferences.addons[module].preferences
+    preferences.skelevo_command, preferences.runs_folder = skelevo, runs
+
+    bpy.ops.import_scene.gltf(filepath=rig)
+    armature = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    bpy.context.view_layer.objects.active = armature
+    scene = bpy.context.scene
+    scene.render.fps, scene.frame_current = 24, 1
+    scene.skelevo.seed = seed
+    report = {"installed": sorted(installed), "module": module}
+
+    # Cancel midway: the first iteration row is printed, then Cancel.
+    before = scene_state()
+    learning = extension.start_learning(bpy.context)
+    deadline = time.monotonic() + 120
+    while learning.poll() and learning.progress.iteration < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    report["cancelled_at"] = {"step": learning.progress.step, "iteration": learning.progress.iteration}
+    bpy.ops.skelevo.cancel()
+    extension.finish_learning(bpy.context, learning)
+    report["cancelled_process_ended"] = learning._process.poll() is not None
+    report["scene_unchanged"] = scene_state() == before
+
+    # The operator, as a script calls it (the button runs the same, polled by a timer).
+    started = time.monotonic()
+    result = bpy.ops.skelevo.learn()
+    report["learn"] = {
+        "result": sorted(result),
+        "seconds": time.monotonic() - started,
+        "status": extension.shown["status"],
+    }
+    action = armature.animation_data.action
+    mapped = {b.skelevo_bone: b.rig_bone for b in armature.skelevo_bones}
+    if not mapped:  # the map skelevo used, as the run's skeleton file records it
+        skeleton_file = next(Path(extension.shown["run_dir"]).parent.glob("*.skeleton.toml"))
+        mapped = extension.pipeline.read_bone_map(skeleton_file)
+    first, last = (round(f) for f in action.frame_range)
+    keyed = sorted(
+        {c.data_path.split('"')[1] for c in _fcurves(action, armature) if c.data_path.startswith("pose.bones")}
+    )
+    report["action"] = {"name": action.name, "frames": [first, last], "keyed_bones": keyed, "mapped": mapped}
+    names = sorted(set(mapped.values()))
+    world = armature.matrix_world
+    report["rest"] = {n: list(world @ armature.data.bones[n].head_local) for n in names}
+    ours = [heads(armature, names, frame) for frame in range(first, last + 1)]
+    report["last"] = ours[-1]
+
+    # The command line on the same rig file (the one the operator exported), task and seed.
+    work = Path(extension.shown["run_dir"]).parent
+    rig_file = next(work.glob("*.glb"))
+    cli = work / "cli"
+    cli.mkdir()
+    for command in (
+        [skelevo, "skeleton", "--from", str(rig_file), "--out", str(cli / "rig.skeleton.toml")],
+        [
+            skelevo,
+            "run",
+            "--skeleton",
+            str(cli / "rig.skeleton.toml"),
+            "--seed",
+            str(seed),
+            "--out",
+            str(cli / "run"),
+            "--no-render",
+        ],
+        [skelevo, "export", str(cli / "run"), "--onto", str(rig_file), "--fps", "24"],
+    ):
+        subprocess.run(command, check=True, capture_output=True)
+    exported = next((cli / "run").glob(f"{rig_file.stem}-*.glb"))
+    known = set(bpy.data.objects)
+    bpy.ops.import_scene.gltf(filepath=str(exported))
+    theirs_armature = next(o for o in bpy.data.objects if o not in known and o.type == "ARMATURE")
+    theirs_action = next(a for a in bpy.data.actions if a.name.startswith("skelevo "))
+    theirs_armature.animation_data.action = theirs_action
+    if hasattr(theirs_armature.animation_data, "action_slot") and theirs_action.slots:
+        theirs_armature.animation_data.action_slot = theirs_action.slots[0]
+    start = round(theirs_action.frame_range[0])
+    worst = 0.0
+    for k, positions in enumerate(ours):
+        other = heads(theirs_armature, names, start + k)
+        for name in names:
+            worst = max(worst, sum((a - b) ** 2 for a, b in zip(positions[name], other[name], strict=True)) ** 0.5)
+    report["cli"] = {"frames": round(theirs_action.frame_range[1]) - start + 1, "worst_joint_distance_m": worst}
+    print("BLENDER-REPORT " + json.dumps(report))
+
+
+def _fcurves(action, armature):
+    """An action's F-curves, in Blender 4.2-4.3 (action.fcurves) and 4.4+ (slots)."""
+    if hasattr(action, "layers") and action.layers:
+        from bpy_extras import anim_utils
+
+        slot = armature.animation_data.action_slot
+        return anim_utils.action_get_channelbag_for_slot(action, slot).fcurves
+    return action.fcurves
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:5], int(sys.argv[5]))
