@@ -8,6 +8,7 @@ Blender's importer. Prints one JSON report (Blender world, Z up, metres).
 """
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -51,6 +52,12 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
 
     bpy.ops.import_scene.gltf(filepath=rig)
     armature = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    # Placed as a user's character would be: turned and moved away from the origin (the
+    # importer parents it to an empty, which the extension does not export).
+    armature.parent.rotation_mode = "XYZ"
+    armature.parent.rotation_euler.z = math.radians(90)
+    armature.parent.location = (0.5, -1.0, 0.0)
+    bpy.context.view_layer.update()
     bpy.context.view_layer.objects.active = armature
     scene = bpy.context.scene
     scene.render.fps, scene.frame_current = 24, 1
