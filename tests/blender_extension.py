@@ -36,6 +36,16 @@ def scene_state() -> dict:
     }
 
 
+def refusal() -> str:
+    """The one line the Learn operator refuses with (Blender raises an operator's error
+    report as RuntimeError when it runs without a window)."""
+    try:
+        bpy.ops.skelevo.learn()
+    except RuntimeError as error:
+        return str(error).strip()
+    return "not refused"
+
+
 def heads(armature, bones, frame: int) -> dict[str, list[float]]:
     bpy.context.scene.frame_set(frame)
     world = armature.matrix_world
@@ -63,6 +73,23 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
     scene.render.fps, scene.frame_current = 24, 1
     scene.skelevo.seed = seed
     report = {"installed": sorted(installed), "module": module}
+
+    # Refused in one line, nothing written: skelevo not where the preference says; an
+    # armature with no skinned mesh.
+    before = scene_state()
+    preferences.skelevo_command = str(Path(runs) / "no-such-skelevo")
+    refused = {"no skelevo": refusal()}
+    preferences.skelevo_command = skelevo
+    bare = bpy.data.objects.new("Bare", bpy.data.armatures.new("Bare"))
+    bpy.context.scene.collection.objects.link(bare)
+    bpy.context.view_layer.objects.active = bare
+    refused["no mesh"] = refusal()
+    bpy.data.objects.remove(bare)
+    bpy.data.armatures.remove(bpy.data.armatures["Bare"])
+    bpy.context.view_layer.objects.active = armature
+    report["refused"] = refused
+    report["refused_wrote_nothing"] = not Path(runs).exists() or not any(Path(runs).iterdir())
+    report["refused_scene_unchanged"] = scene_state() == before
 
     # Cancel midway: the first iteration row is printed, then Cancel.
     before = scene_state()

@@ -90,6 +90,17 @@ def test_cancel_midway_stops_skelevo_and_leaves_the_scene_as_it_was(blender_repo
     assert blender_report["scene_unchanged"]
 
 
+def test_no_skelevo_or_no_skinned_mesh_is_refused_before_anything_is_written(blender_report):
+    refused = blender_report["refused"]
+    assert (
+        refused["no skelevo"]
+        == "Error: skelevo not found: install it (README, 'skelevo inside Blender') or set its path in the preferences"
+    )
+    assert refused["no mesh"] == "Error: Bare: no mesh is skinned to this armature (skelevo needs its skin)"
+    assert blender_report["refused_wrote_nothing"]
+    assert blender_report["refused_scene_unchanged"]
+
+
 def test_progress_reads_the_iteration_table_skelevo_run_prints(tmp_path):
     pipeline = _module("pipeline")
     out = tmp_path / "run"

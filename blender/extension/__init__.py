@@ -101,9 +101,7 @@ def _work_dir(context, armature, task: str, seed: int) -> Path:
     else:
         base = Path(tempfile.gettempdir()) / "skelevo"
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    folder = base / f"{keys.file_stem(armature.name)}-{keys.file_stem(Path(task).stem)}-seed{seed}-{stamp}"
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    return base / f"{keys.file_stem(armature.name)}-{keys.file_stem(Path(task).stem)}-seed{seed}-{stamp}"
 
 
 def _task(settings) -> str:
@@ -121,13 +119,16 @@ def start_learning(context) -> pipeline.Learning:
     if _learning is not None and _learning.state == "running":
         raise RuntimeError("skelevo is already learning; cancel it first")
     armature, settings = _armature(context), context.scene.skelevo
+    command = _skelevo(context)  # what can be refused, before anything is written
+    if settings.task == "FILE" and not Path(_task(settings)).is_file():
+        raise ValueError(f"no task file {settings.task_file!r}")
     task = _task(settings)
     work = _work_dir(context, armature, task, settings.seed)
     rig = work / f"{keys.file_stem(armature.name)}.glb"
     keys.export_rig(armature, rig)
     fps = context.scene.render.fps / context.scene.render.fps_base
     request = pipeline.Request(
-        skelevo=_skelevo(context),
+        skelevo=command,
         rig=rig,
         task=task,
         seed=settings.seed,
@@ -152,7 +153,10 @@ def finish_learning(context, learning: pipeline.Learning) -> tuple[set, str]:
     if learning.state == "failed":
         shown["status"] = learning.error
         return {"ERROR"}, f"skelevo: {learning.error}"
-    armature = bpy.data.objects[_armature_name]
+    armature = bpy.data.objects.get(_armature_name)
+    if armature is None or armature.type != "ARMATURE":
+        shown["status"] = f"the armature {_armature_name!r} is gone; the motion is in {learning.request.run_dir}"
+        return {"ERROR"}, f"skelevo: {shown['status']}"
     request = learning.request
     motion = read_motion(request.motion_file())
     name = f"{keys.file_stem(Path(request.task).stem)}-seed{request.seed}"

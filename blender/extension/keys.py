@@ -33,11 +33,12 @@ def deformed_meshes(armature: bpy.types.Object) -> list[bpy.types.Object]:
 
 def export_rig(armature: bpy.types.Object, path: Path) -> None:
     """Writes the armature at rest with the meshes it deforms (their skin: skelevo finds
-    the soles and the top of the head from the vertices) as a glb. Selection and active
-    object are put back as they were."""
+    the soles and the top of the head from the vertices) as a glb, creating its folder.
+    Selection and active object are put back as they were."""
     meshes = deformed_meshes(armature)
     if not meshes:
         raise ValueError(f"{armature.name}: no mesh is skinned to this armature (skelevo needs its skin)")
+    path.parent.mkdir(parents=True, exist_ok=True)
     view_layer = bpy.context.view_layer
     selected = [o for o in view_layer.objects if o.select_get()]
     active = view_layer.objects.active
