@@ -103,6 +103,10 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
     report["cancelled_process_ended"] = learning._process.poll() is not None
     report["scene_unchanged"] = scene_state() == before
 
+    # The bone map, as the panel shows it; Learn passes it to skelevo as --map.
+    bpy.ops.skelevo.detect_bones()
+    report["detected"] = {b.skelevo_bone: b.rig_bone for b in armature.skelevo_bones}
+
     # The operator, as a script calls it (the button runs the same, polled by a timer).
     started = time.monotonic()
     result = bpy.ops.skelevo.learn()
@@ -112,10 +116,8 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
         "status": extension.shown["status"],
     }
     action = armature.animation_data.action
-    mapped = {b.skelevo_bone: b.rig_bone for b in armature.skelevo_bones}
-    if not mapped:  # the map skelevo used, as the run's skeleton file records it
-        skeleton_file = next(Path(extension.shown["run_dir"]).parent.glob("*.skeleton.toml"))
-        mapped = extension.pipeline.read_bone_map(skeleton_file)
+    skeleton_file = next(Path(extension.shown["run_dir"]).parent.glob("*.skeleton.toml"))
+    mapped = report["run_map"] = extension.pipeline.read_bone_map(skeleton_file)  # what the run used
     first, last = (round(f) for f in action.frame_range)
     keyed = sorted(
         {c.data_path.split('"')[1] for c in _fcurves(action, armature) if c.data_path.startswith("pose.bones")}

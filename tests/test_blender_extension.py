@@ -68,6 +68,12 @@ def test_learn_motion_keys_a_new_action_on_every_mapped_bone_of_the_rig(blender_
     assert len(action["mapped"]) >= 15  # the limbs, hips, chest and head
 
 
+def test_detect_bones_shows_the_map_that_the_run_then_uses(blender_report):
+    detected = blender_report["detected"]
+    assert blender_report["run_map"] == detected
+    assert {"Head", "Spine1", "Spine3", "L-Foot", "R-Foot", "L-Hand", "R-Hand"} <= set(detected)
+
+
 def test_at_the_last_frame_the_rig_stands_head_high_and_feet_on_the_floor(blender_report):
     rest, last, mapped = blender_report["rest"], blender_report["last"], blender_report["action"]["mapped"]
     head = mapped["Head"]
@@ -130,3 +136,28 @@ def test_skelevo_is_found_from_the_preference_or_not_at_all(tmp_path):
     pipeline = _module("pipeline")
     assert pipeline.find_skelevo(str(SKELEVO)) == str(SKELEVO)
     assert pipeline.find_skelevo(str(tmp_path / "no-skelevo")) is None
+
+
+def test_the_panel_offers_every_shipped_task_and_a_task_file():
+    from skelevo.tasks import shipped_tasks
+
+    offered = [identifier for identifier, _, _ in _module("pipeline").TASKS]
+    assert sorted(offered[:-1]) == sorted(shipped_tasks()) and offered[-1] == "FILE"
+
+
+def test_an_edited_bone_map_reaches_skelevo_as_its_map_file(tmp_path):
+    pipeline = _module("pipeline")
+    require_tool("the third-party rigs", FIGURE.is_file(), "make assets")
+    request = pipeline.Request(skelevo=str(SKELEVO), rig=tmp_path / FIGURE.name, task="crouch")
+    for part in FIGURE.parent.iterdir():  # the .gltf and its .bin, beside the files skelevo writes
+        (tmp_path / part.name).write_bytes(part.read_bytes())
+    detected = pipeline.read_bone_map(_skeleton(request))
+    edited = dict(detected, Head="node19")  # the figure's neck joint as its head: what a user may choose
+    request.bone_map = edited
+    assert pipeline.read_bone_map(_skeleton(request)) == edited
+
+
+def _skeleton(request) -> Path:
+    done = subprocess.run(request.skeleton_command(), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return request.skeleton_file

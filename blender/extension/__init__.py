@@ -19,16 +19,6 @@ from bpy.props import CollectionProperty, EnumProperty, FloatProperty, IntProper
 from . import keys, pipeline
 from .motion import read_motion
 
-# The shipped tasks (`skelevo task --list`); "FILE" takes a task file instead.
-TASKS = (
-    ("crouch", "Crouch", "stand up from a deep crouch on the heels (the paper's experiment)"),
-    ("floor-sit", "Sitting on the floor", "stand up from sitting on the ground"),
-    ("supine", "Lying on the back", "sit up, crouch on hands and feet, stand"),
-    ("prone", "Lying face down", "roll onto the back, sit up, crouch, stand"),
-    ("chair", "Chair", "stand up from a seat, feet flat on the floor"),
-    ("FILE", "Task file...", "a .task.toml file of your own"),
-)
-
 _learning: pipeline.Learning | None = None  # at most one at a time
 _armature_name = ""  # the armature it learns for
 # What the panel shows of the last run: kept here, not in the scene, so that learning
@@ -63,7 +53,7 @@ class SkelevoBone(bpy.types.PropertyGroup):
 
 
 class SkelevoSettings(bpy.types.PropertyGroup):
-    task: EnumProperty(name="Task", items=TASKS, default="crouch")
+    task: EnumProperty(name="Task", items=pipeline.TASKS, default="crouch")
     task_file: StringProperty(name="Task file", subtype="FILE_PATH")
     mass: FloatProperty(
         name="Mass",

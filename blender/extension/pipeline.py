@@ -25,6 +25,17 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+# The panel's tasks: skelevo's shipped ones (`skelevo task --list`; a test keeps them in
+# step), then "FILE" for a task file of the user's. (identifier, label, description)
+TASKS = (
+    ("crouch", "Crouch", "stand up from a deep crouch on the heels (the paper's experiment)"),
+    ("floor-sit", "Sitting on the floor", "stand up from sitting on the ground"),
+    ("supine", "Lying on the back", "sit up, crouch on hands and feet, stand"),
+    ("prone", "Lying face down", "roll onto the back, sit up, crouch, stand"),
+    ("chair", "Chair", "stand up from a seat, feet flat on the floor"),
+    ("FILE", "Task file...", "a .task.toml file of your own"),
+)
+
 # One row of `skelevo run`'s live table: iter, best, cloned, elite, best Psi, standing k/n, diverged.
 ROW = re.compile(r"^\s*(\d+)\s+\d+\s.*\s(-?\d+(?:\.\d+)?)\s+(\d+)/(\d+)\s+\d+\s*$")
 STAGE = re.compile(r"stage (\d+) of (\d+)")
