@@ -70,7 +70,7 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
     bpy.context.view_layer.update()
     bpy.context.view_layer.objects.active = armature
     scene = bpy.context.scene
-    scene.render.fps, scene.frame_current = 24, 1
+    scene.render.fps, scene.frame_current = 24, 10
     scene.skelevo.seed = seed
     report = {"installed": sorted(installed), "module": module}
 

@@ -63,7 +63,7 @@ def test_learn_motion_keys_a_new_action_on_every_mapped_bone_of_the_rig(blender_
     action = blender_report["action"]
     assert blender_report["learn"]["result"] == ["FINISHED"], blender_report["learn"]
     assert action["name"] == f"crouch-seed{SEED}"
-    assert action["frames"][0] == 1  # from the scene's current frame
+    assert action["frames"][0] == 10  # from the scene's current frame
     assert set(action["mapped"].values()) <= set(action["keyed_bones"])
     assert len(action["mapped"]) >= 15  # the limbs, hips, chest and head
 
