@@ -239,8 +239,6 @@ class Learning:
         step, make = self.STEPS[self._step]
         self.progress.step = step
         command = getattr(self.request, make)()
-        if self._step == 0 and self.request.run_dir.exists():
-            shutil.rmtree(self.request.run_dir)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self._process = subprocess.Popen(
             command,
