@@ -16,7 +16,7 @@ from skelevo.cli import main
 from skelevo.exports.gltf import _glb
 from skelevo.rigs import export_onto, import_rig, read_rig
 from skelevo.rigs.body import rig_body
-from skelevo.rigs.mapping import MAPPABLE, REQUIRED_SEGMENTS, SIDES, bone_map, structure_map
+from skelevo.rigs.mapping import MAPPABLE, REQUIRED_SEGMENTS, SIDES, bone_map, read_map_file, structure_map
 from skelevo.rigs.onto import rig_for_run
 from skelevo.skeleton import parse_skeleton
 
@@ -51,6 +51,52 @@ def test_an_unnamed_rig_is_mapped_from_its_tree_as_its_mapping_file_maps_it(caps
     assert main(["skeleton", "--from", str(FIGURE), "--out", str(out)]) == 0
     assert "guessed from the tree" in capsys.readouterr().out
     assert tomllib.loads(out.read_text())["bones"] == tomllib.loads(text)["bones"]  # the same body
+
+
+def _vrm_figure(tmp_path: Path, version: str, roles: dict[str, str]) -> Path:
+    """The Khronos figure as a VRM avatar: its .gltf with a humanoid table of roles given as
+    node names (node<index>), in VRM 1.0's or 0.x's form, beside its .bin."""
+    document = json.loads(FIGURE.read_text())
+    nodes = {role: int(name.removeprefix("node")) for role, name in roles.items()}
+    if version == "1.0":
+        bones = {role: {"node": node} for role, node in nodes.items()}
+        table = {"VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": bones}}}
+    else:
+        table = {"VRM": {"humanoid": {"humanBones": [{"bone": r, "node": n} for r, n in nodes.items()]}}}
+    document["extensions"] = table
+    document["extensionsUsed"] = list(table)
+    for part in FIGURE.parent.iterdir():
+        shutil.copy(part, tmp_path / part.name)
+    out = tmp_path / f"figure-vrm{version}.gltf"
+    out.write_text(json.dumps(document))
+    return out
+
+
+def test_a_vrm_avatars_humanoid_table_names_its_bones_before_the_names_or_the_tree(tmp_path, capsys):
+    bones = tomllib.loads(FIGURE_MAP.read_text())["bones"]
+    roles = {"hips": "node2", "head": "node19"}  # the figure's neck joint as its head: what the table says goes
+    for side, word in (("L", "left"), ("R", "right")):
+        for segment in ("UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg", "Foot"):
+            roles[f"{word}{segment}"] = bones[f"{side}-{segment}"]
+    expected = bone_map(read_rig(FIGURE), read_map_file(FIGURE_MAP, read_rig(FIGURE)))
+    for version in ("1.0", "0.x"):
+        rig = read_rig(_vrm_figure(tmp_path, version, roles))
+        mapping = bone_map(rig)
+        assert rig.names[mapping["Head"]] == "node19", version
+        assert {b: j for b, j in mapping.items() if b != "Head"} == {b: j for b, j in expected.items() if b != "Head"}
+    assert main(["skeleton", "--from", str(tmp_path / "figure-vrm1.0.gltf"), "--out", str(tmp_path / "v.toml")]) == 0
+    assert "(from the file's VRM humanoid table)" in capsys.readouterr().out
+
+
+def test_a_broken_vrm_humanoid_table_is_one_line_naming_the_file(tmp_path, capsys):
+    path = _vrm_figure(tmp_path, "1.0", {"hips": "node2"})
+    document = json.loads(path.read_text())
+    document["extensions"]["VRMC_vrm"]["humanoid"]["humanBones"] = ["hips"]  # a list where VRM 1.0 has a table
+    path.write_text(json.dumps(document))
+    assert main(["skeleton", "--from", str(path), "--out", str(tmp_path / "v.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and "VRM humanoid table" in err
+    assert not (tmp_path / "v.toml").exists()
 
 
 def test_the_tree_alone_maps_the_named_rigs_as_their_names_do():

@@ -62,7 +62,7 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
 def _from_rig(args: argparse.Namespace) -> int:
     from skelevo.results import check_writable_file, write_atomic
     from skelevo.rigs import describe, import_rig
-    from skelevo.rigs.mapping import names_map
+    from skelevo.rigs.mapping import humanoid_map, names_map
     from skelevo.skeleton import parse_skeleton
 
     if args.out is None:
@@ -81,7 +81,9 @@ def _from_rig(args: argparse.Namespace) -> int:
         "unknown units": "units unknown: scaled to 1.75 m (give --stature)",
     }
     guessed = ""
-    if args.map is None and not names_map(body.rig):
+    if humanoid_map(body.rig):
+        guessed = " (from the file's VRM humanoid table)"
+    elif args.map is None and not names_map(body.rig):
         guessed = " (guessed from the tree, the names say nothing: check it, or give --map)"
     print(f"skelevo: {args.rig}: {len(body.rig.names)} joints; bones{guessed}: {describe(body.rig, body.origins)}")
     scaled = units.get(body.units, "in " + body.units)

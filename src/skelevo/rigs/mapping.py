@@ -7,8 +7,10 @@ the side from a left / right word or letter, the rest of the name against each l
 segment's words. The trunk is found by structure, which is the same in every convention:
 the hips are where the legs meet, the chest where the arms meet, and the joints on the
 path from the hips up to the head are the spine (``skelevo.rigs.body`` chooses which of
-them bend). A mapping file names what the names cannot (a rig of ``Joint1…`` or unnamed
-nodes)::
+them bend). A VRM avatar's glTF carries its author's own table of humanoid roles (the
+``VRMC_vrm`` extension of VRM 1.0, ``VRM`` of 0.x): where a file has one, its roles
+take precedence over the names. A mapping file names what neither gives (a rig of
+``Joint1…`` or unnamed nodes)::
 
     # skelevo bone = rig joint (a glTF node without a name is "node<index>")
     [bones]
@@ -136,13 +138,46 @@ def read_map_file(path: str | Path, rig: Rig) -> dict[str, int]:
     return out
 
 
+# VRM's humanoid roles that are skelevo bones (its chest, spine and neck are found by
+# structure, as for every rig: the chest where the arms meet).
+VRM_ROLES = {"hips": "Spine1", "head": "Head"} | {
+    f"{word}{role}": f"{side}-{segment}"
+    for side, word in (("L", "left"), ("R", "right"))
+    for role, segment in (
+        ("Shoulder", "Clavicle"), ("UpperArm", "UpperArm"), ("LowerArm", "LowerArm"), ("Hand", "Hand"),
+        ("UpperLeg", "UpperLeg"), ("LowerLeg", "LowerLeg"), ("Foot", "Foot"),
+    )
+}  # fmt: skip
+
+
+def humanoid_map(rig: Rig) -> dict[str, int]:
+    """Returns {skelevo bone: rig joint} from a VRM avatar's humanoid table (glTF
+    extension ``VRMC_vrm``, VRM 1.0: humanBones {role: {node}}; ``VRM``, 0.x: humanBones
+    [{bone, node}]); {} for a file without one. ConfigError naming the file for a table
+    that is not one."""
+    extensions = rig.gltf.document.get("extensions", {}) if rig.gltf is not None else {}
+    try:
+        if "VRMC_vrm" in extensions:
+            table = extensions["VRMC_vrm"]["humanoid"]["humanBones"]
+            nodes = {role: bone["node"] for role, bone in table.items()}
+        elif "VRM" in extensions:
+            nodes = {bone["bone"]: bone["node"] for bone in extensions["VRM"]["humanoid"]["humanBones"]}
+        else:
+            return {}
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ConfigError(f"{rig.source}: its VRM humanoid table is broken ({type(exc).__name__}: {exc})") from None
+    joint_of = {node: j for j, node in enumerate(rig.gltf.nodes)}
+    return {VRM_ROLES[role]: joint_of[node] for role, node in nodes.items() if role in VRM_ROLES and node in joint_of}
+
+
 def bone_map(rig: Rig, given: dict[str, int] | None = None) -> dict[str, int]:
     """Returns {skelevo bone: rig joint} for every limb segment (clavicles where the rig
-    has them), the hips (Spine1), the chest (Spine3) and the head: from the names, with
-    ``given`` (a mapping file's) taking precedence. ConfigError, one line naming the rig,
-    for a rig that is not a humanoid or lacks a limb."""
+    has them), the hips (Spine1), the chest (Spine3) and the head: from the names (or,
+    when they say nothing, the tree), then a VRM humanoid table's roles, then ``given``
+    (a mapping file's), each taking precedence over the one before. ConfigError, one line
+    naming the rig, for a rig that is not a humanoid or lacks a limb."""
     named = names_map(rig)
-    mapping = {**(named or structure_map(rig)), **(given or {})}
+    mapping = {**(named or structure_map(rig)), **humanoid_map(rig), **(given or {})}
     missing = [f"{side}-{s}" for side in SIDES for s in REQUIRED_SEGMENTS if f"{side}-{s}" not in mapping]
     if "Head" not in mapping:
         missing.append("Head")
