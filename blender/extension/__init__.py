@@ -91,7 +91,7 @@ def _work_dir(context, armature, task: str, seed: int) -> Path:
     else:
         base = Path(tempfile.gettempdir()) / "skelevo"
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return base / f"{keys.file_stem(armature.name)}-{keys.file_stem(Path(task).stem)}-seed{seed}-{stamp}"
+    return base / f"{keys.file_stem(armature.name)}-{keys.file_stem(pipeline.task_name(task))}-seed{seed}-{stamp}"
 
 
 def _task(settings) -> str:
@@ -148,8 +148,12 @@ def finish_learning(context, learning: pipeline.Learning) -> tuple[set, str]:
         shown["status"] = f"the armature {_armature_name!r} is gone; the motion is in {learning.request.run_dir}"
         return {"ERROR"}, f"skelevo: {shown['status']}"
     request = learning.request
-    motion = read_motion(request.motion_file())
-    name = f"{keys.file_stem(Path(request.task).stem)}-seed{request.seed}"
+    try:
+        motion = read_motion(request.motion_file())
+    except (OSError, ValueError) as error:
+        shown["status"] = f"cannot read the learned motion: {error}"
+        return {"ERROR"}, f"skelevo: {shown['status']}"
+    name = f"{keys.file_stem(pipeline.task_name(request.task))}-seed{request.seed}"
     action = keys.make_action(armature, motion, name, context.scene.frame_current, request.fps)
     verdict = "every skeleton stands" if learning.all_stand else "not every skeleton stood: the best one's motion"
     shown["status"] = f"{action.name}: {verdict}, {learning.progress.iteration} iterations"

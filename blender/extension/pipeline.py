@@ -68,6 +68,12 @@ def write_bone_map(path: Path, bones: dict[str, str]) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def task_name(task: str) -> str:
+    """A task's name: a shipped task's, or a task file's without .task.toml (as skelevo
+    names the files it writes after it)."""
+    return Path(task).name.removesuffix(".toml").removesuffix(".task")
+
+
 def _escaped(text: str) -> str:
     return text.replace("\\", "\\\\").replace('"', '\\"')
 
@@ -133,8 +139,7 @@ class Request:
 
     def motion_file(self) -> Path:
         """The glb ``export --onto`` wrote: <rig>-<task>.glb in the run directory."""
-        task = Path(self.task).name.removesuffix(".toml").removesuffix(".task")
-        return self.run_dir / f"{self.rig.stem}-{task}.glb"
+        return self.run_dir / f"{self.rig.stem}-{task_name(self.task)}.glb"
 
 
 @dataclass
