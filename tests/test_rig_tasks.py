@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import require_tool
 
+from skelevo.evaluator import Evaluator, evaluate
 from skelevo.experiment import load_config
 from skelevo.fitness import distance_to_box
 from skelevo.model import build_model
@@ -117,3 +118,41 @@ def test_the_khronos_figures_own_crouch_meets_the_crouch_stage_goal_of_every_tas
         stages = load_config(task=task, skeleton=figure).stages
         crouches.append(next(s for s in stages if s.name == "crouch").goal.regions()["hips"])
     assert all(c == crouches[0] for c in crouches)
+
+
+MIXAMO = ASSETS / "bvh" / "test_freebvh.bvh"
+# A roll the Mixamo rig's seed 0 learned (R-Clavicle, R-Hip, R-UpperArm, N·s per impulse).
+MIXAMO_ROLL = [4.659, 6.812, 10.688]
+
+
+def _rolled(skeleton, task, genome):
+    """Returns (reached the roll's goal, the chest's forward axis' height component at the
+    end: -1 face down, 0 on the side, +1 on the back) of one roll."""
+    config = load_config(task=task, skeleton=skeleton, threads=1)
+    with Evaluator(config, threads=1) as evaluator:
+        fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, np.array([genome]))
+        model = evaluator.scene.model
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, outcome.final_state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(model, data)
+        return bool(fitness.standing[0]), float(data.xmat[model.body("Spine3").id].reshape(3, 3)[2, 0])
+
+
+def test_a_rig_rolls_from_face_down_onto_its_back_as_a_log_with_its_arms_overhead(tmp_path):
+    skeleton = tmp_path / "mixamo.skeleton.toml"
+    skeleton.write_text(import_rig(MIXAMO)[0])
+
+    # The shipped roll: the arms swing overhead as it turns; it lands on its back, heels
+    # down, within the roll's rise and foot-lift limits (its goal, fitness 0).
+    reached, facing = _rolled(str(skeleton), "prone", MIXAMO_ROLL)
+    assert reached and facing > 0.95
+
+    # The same pushes with the arms held at its sides: it stops on its side (the lower arm
+    # and hip behind its centre of mass hold it), tipped toward its face.
+    task = tmp_path / "arms-at-sides.task.toml"
+    shipped = (ROOT / "src" / "skelevo" / "data" / "tasks" / "prone.task.toml").read_text()
+    key = "key_pose = { joints = { L-Shoulder = [170.0, 0.0, 0.0], R-Shoulder = [170.0, 0.0, 0.0] } }"
+    assert key in shipped
+    task.write_text(shipped.replace(key, "key_pose = { joints = {} }"))
+    reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
+    assert not reached and -0.7 < facing < 0.0
