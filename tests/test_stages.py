@@ -205,25 +205,6 @@ def test_a_stage_starts_where_the_best_of_the_stage_before_came_to_rest(quick):
     assert np.array_equal(np.load(run_dir / "stage-2-start.npy"), end)
 
 
-def test_the_member_handing_over_is_the_one_that_came_to_rest_nearest_the_key_pose(quick):
-    config_path, run_dir = quick
-    record = _result(run_dir)
-    config = with_overrides(load_config(config_path), {}, "test")
-    last = record["stages"][0]["history"][-1]
-    psi = np.array([m["fitness"] for m in last["skeletons"]])
-    distance = {}
-    with Evaluator(stage_config(config, 0), threads=1) as sit:
-        actuated, targets = sit.scene.built.actuator_of_qpos, sit.scene.standing_ctrl
-        for member in np.flatnonzero(psi == psi.min()):  # every one at the best Psi, each simulated alone
-            genome = np.array(last["skeletons"][member]["forces_Ns"])[None]
-            _, outcome = evaluate(sit.simulator, sit.goal, genome)
-            angles = outcome.final_state[0, 1 : 1 + sit.scene.model.nq][actuated]
-            distance[int(member)] = float(np.linalg.norm(angles - targets))
-    assert len(distance) > 1 and len(set(distance.values())) > 1  # a choice that matters
-    nearest = min(distance, key=distance.get)
-    assert record["stages"][0]["best"]["index"] == last["best"] == nearest + 1  # 1-based in result.json
-
-
 def test_replay_of_a_staged_run_regenerates_and_checks_its_stored_stage_starts(quick, tmp_path):
     run_dir = quick[1]
     record, evaluator = open_run(run_dir, stage=1)

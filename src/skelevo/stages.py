@@ -4,8 +4,7 @@ Each stage is a whole config (``config.stage_config``): its key pose is the tone
 target, its burst(s) of impulses have their own genes, its goal is a region per named
 part and floor contacts (or the paper's B1-B3), held static for its ``hold_time``.
 Stage 1 starts from the task's start; stage k+1 from the settled end state of the best
-skeleton of stage k's last iteration (of those at the best Psi, the nearest the key pose:
-``hand_over``), with the tone holding stage k's key pose. Each
+skeleton of stage k's last iteration, with the tone holding stage k's key pose. Each
 stage runs the configured optimizer until its goal is met (for the paper's: every
 skeleton of the population) or its iteration limit; the run fails at the first stage
 that does not succeed.
@@ -19,7 +18,6 @@ ends with the same result as an uninterrupted run.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -104,29 +102,11 @@ def _in_task_file(config: Config, k: int, message: str) -> str:
     return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
 
 
-def hand_over(evaluator: Evaluator, result: EvolutionResult) -> tuple[EvolutionResult, StageStart]:
-    """Returns the stage's result with its last iteration's best set to the member that
-    hands over, and where the next stage starts: that member's settled end.
-
-    Of the members at the best Psi (for the paper's optimizer every member has reached the
-    goal, Psi 0, and ranking leaves the first), the one whose settled end is nearest the
-    stage's key pose: the Euclidean distance between its actuated joint angles and the
-    tone's targets, rad. The next stage was made for that pose (its tone starts there,
-    its boxes face the way it faces); a member that reached the goal twisted or leaning
-    aside makes the next stage harder (docs/method.md, "Stages": floor-sit seeds 22 and
-    23 stand from the nearest member, not from the first). Simulated once more (the
-    simulation is deterministic), so a resumed run hands over the same member."""
+def next_start(evaluator: Evaluator, result: EvolutionResult) -> StageStart:
+    """Returns where the next stage starts: the settled end of the best skeleton of this
+    stage's last iteration (simulated once more: the simulation is deterministic)."""
     last = result.history[-1]
-    tied = np.flatnonzero(last.fitness == last.fitness.min())
-    _, outcome = evaluate(evaluator.simulator, evaluator.goal, last.forces[tied])
-    scene = evaluator.scene
-    angles = outcome.final_state[:, 1 : 1 + scene.model.nq][:, scene.built.actuator_of_qpos]
-    nearest = int(np.argmin(np.linalg.norm(angles - scene.standing_ctrl, axis=1)))
-    chosen = int(tied[nearest])
-    state = outcome.final_state[nearest].copy()
-    state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
-    result.history[-1] = dataclasses.replace(last, best=chosen)
-    return result, StageStart(state, scene.key_pose)
+    return settled_end(evaluator, last.forces[last.best])
 
 
 def settled_end(evaluator: Evaluator, genome: np.ndarray) -> StageStart:
@@ -191,9 +171,6 @@ def run_stages(
         runs.append(run)
         if not run.result.success:
             break
-        if start is not None:
-            member = run.result.history[-1].best + 1
-            on_message(f"{run.name}: skeleton {member} hands over (the nearest its key pose, of those at the best Psi)")
     return runs
 
 
@@ -236,9 +213,7 @@ def _run_stage(
             on_row(row)
         result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         last = k + 1 == len(config.stages)
-        following = None
-        if result.success and not last:
-            result, following = hand_over(evaluator, result)
+        following = next_start(evaluator, result) if result.success and not last else None
         spent = timings()
     run = StageRun(
         config.stages[k].name,
