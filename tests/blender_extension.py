@@ -12,6 +12,7 @@ import math
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import bpy
@@ -52,14 +53,51 @@ def heads(armature, bones, frame: int) -> dict[str, list[float]]:
     return {name: list(world @ armature.pose.bones[name].head) for name in bones}
 
 
-def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
+def install(zip_path: str, skelevo: str, runs: str):
+    """Installs and enables the extension in an empty scene; returns (installed, module
+    name, module, preferences)."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     installed = bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)
     module = next(name for name in bpy.context.preferences.addons.keys() if name.endswith(".skelevo"))
-    extension = sys.modules[module]
     preferences = bpy.context.preferences.addons[module].preferences
     preferences.skelevo_command, preferences.runs_folder = skelevo, runs
+    return installed, module, sys.modules[module], preferences
 
+
+def armature_alone(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
+    """A BVH imported by Blender: an armature that deforms no mesh, learned on as it is."""
+    _, _, extension, _ = install(zip_path, skelevo, runs)
+    bpy.ops.import_anim.bvh(filepath=rig)
+    armature = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    bpy.context.view_layer.objects.active = armature
+    scene = bpy.context.scene
+    scene.render.fps, scene.frame_current = 24, 1
+    scene.skelevo.seed = seed
+    meshes = len(bpy.data.meshes)
+    result = bpy.ops.skelevo.learn()
+    skeleton_file = next(Path(extension.shown["run_dir"]).parent.glob("*.skeleton.toml"))
+    mapped = extension.pipeline.read_bone_map(skeleton_file)
+    action = armature.animation_data.action
+    first, last = (round(f) for f in action.frame_range)
+    names = sorted(set(mapped.values()))
+    world = armature.matrix_world
+    with open(skeleton_file, "rb") as file:
+        metres_per_unit = tomllib.load(file)["rig"]["scale"]
+    floor = min((world @ v).z for b in armature.data.bones for v in (b.head_local, b.tail_local))
+    report = {
+        "learn": {"result": sorted(result), "status": extension.shown["status"]},
+        "floor": floor,  # the rig's lowest point at rest: the motion's floor
+        "metres_per_unit": metres_per_unit,
+        "action": {"name": action.name, "frames": [first, last], "mapped": mapped},
+        "stand_in_removed": len(bpy.data.meshes) == meshes and all(o.type == "ARMATURE" for o in bpy.data.objects),
+        "rest": {n: list(world @ armature.data.bones[n].head_local) for n in names},
+        "last": heads(armature, names, last),
+    }
+    print("BLENDER-REPORT " + json.dumps(report))
+
+
+def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
+    installed, module, extension, preferences = install(zip_path, skelevo, runs)
     bpy.ops.import_scene.gltf(filepath=rig)
     armature = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     # Placed as a user's character would be: turned and moved away from the origin (the
@@ -75,7 +113,7 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
     report = {"installed": sorted(installed), "module": module}
 
     # Refused in one line, nothing written: skelevo not where the preference says; an
-    # armature with no skinned mesh.
+    # armature with no bones.
     before = scene_state()
     preferences.skelevo_command = str(Path(runs) / "no-such-skelevo")
     refused = {"no skelevo": refusal()}
@@ -83,7 +121,7 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
     bare = bpy.data.objects.new("Bare", bpy.data.armatures.new("Bare"))
     bpy.context.scene.collection.objects.link(bare)
     bpy.context.view_layer.objects.active = bare
-    refused["no mesh"] = refusal()
+    refused["no bones"] = refusal()
     bpy.data.objects.remove(bare)
     bpy.data.armatures.remove(bpy.data.armatures["Bare"])
     bpy.context.view_layer.objects.active = armature
@@ -179,4 +217,4 @@ def _fcurves(action, armature):
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:5], int(sys.argv[5]))
+    (armature_alone if sys.argv[2].endswith(".bvh") else main)(*sys.argv[1:5], int(sys.argv[5]))

@@ -15,6 +15,7 @@ from conftest import require_tool
 ROOT = Path(__file__).resolve().parent.parent
 BLENDER_PYTHON = ROOT / ".venv-blender" / "bin" / "python"
 FIGURE = ROOT / "tests" / "assets" / "gltf" / "RiggedFigure" / "RiggedFigure.gltf"
+MIXAMO = ROOT / "tests" / "assets" / "bvh" / "test_freebvh.bvh"
 SKELEVO = Path(sys.executable).parent / "skelevo"
 SEED = 3  # the Khronos figure stands in 28 iterations with it (docs/benchmarks.md, "Your character")
 
@@ -30,20 +31,20 @@ def _module(name: str):
     return module
 
 
-@pytest.fixture(scope="module")
-def blender_report(tmp_path_factory) -> dict:
+def _in_blender(tmp_path_factory, rig: Path, seed: int) -> dict:
+    """Runs tests/blender_extension.py on a rig in Blender with the extension built and
+    installed in a private Blender user folder; returns its report."""
     require_tool("Blender as a Python module", BLENDER_PYTHON.is_file(), "make blender (.venv-blender, PyPI bpy)")
-    require_tool("the third-party rigs", FIGURE.is_file(), "make assets")
+    require_tool("the third-party rigs", rig.is_file(), "make assets")
     tmp = tmp_path_factory.mktemp("blender")
     build = subprocess.run(
         [sys.executable, ROOT / "blender" / "build.py", tmp], capture_output=True, text=True, check=True
     )
-    zip_path = build.stdout.strip()
     home = tmp / "blender-home"  # Blender's user folders: the extension installs here, not in ~/.config
     home.mkdir()
-    args = [BLENDER_PYTHON, ROOT / "tests" / "blender_extension.py", zip_path, FIGURE, SKELEVO, tmp / "runs", str(SEED)]
+    args = [BLENDER_PYTHON, ROOT / "tests" / "blender_extension.py", build.stdout.strip(), rig, SKELEVO, tmp / "runs"]
     done = subprocess.run(
-        [str(a) for a in args],
+        [*map(str, args), str(seed)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -52,6 +53,11 @@ def blender_report(tmp_path_factory) -> dict:
     lines = [line for line in done.stdout.splitlines() if line.startswith("BLENDER-REPORT ")]
     assert done.returncode == 0 and lines, (done.stdout[-3000:], done.stderr[-3000:])
     return json.loads(lines[-1].removeprefix("BLENDER-REPORT "))
+
+
+@pytest.fixture(scope="module")
+def blender_report(tmp_path_factory) -> dict:
+    return _in_blender(tmp_path_factory, FIGURE, SEED)
 
 
 def test_the_zip_installs_and_enables_as_a_blender_extension(blender_report):
@@ -96,15 +102,26 @@ def test_cancel_midway_stops_skelevo_and_leaves_the_scene_as_it_was(blender_repo
     assert blender_report["scene_unchanged"]
 
 
-def test_no_skelevo_or_no_skinned_mesh_is_refused_before_anything_is_written(blender_report):
+def test_no_skelevo_or_an_armature_without_bones_is_refused_before_anything_is_written(blender_report):
     refused = blender_report["refused"]
     assert (
         refused["no skelevo"]
         == "Error: skelevo not found: install it (README, 'skelevo inside Blender') or set its path in the preferences"
     )
-    assert refused["no mesh"] == "Error: Bare: no mesh is skinned to this armature (skelevo needs its skin)"
+    assert refused["no bones"] == "Error: Bare: the armature has no bones"
     assert blender_report["refused_wrote_nothing"]
     assert blender_report["refused_scene_unchanged"]
+
+
+def test_an_armature_alone_from_a_bvh_learns_with_a_stand_in_skin_that_leaves_no_trace(tmp_path_factory):
+    report = _in_blender(tmp_path_factory, MIXAMO, 1)  # Blender's import of the Mixamo-named BVH, centimetres
+    assert report["learn"]["result"] == ["FINISHED"] and "every skeleton stands" in report["learn"]["status"]
+    assert report["stand_in_removed"]
+    rest, last, mapped, floor = report["rest"], report["last"], report["action"]["mapped"], report["floor"]
+    head = mapped["Head"]
+    assert last[head][2] - floor >= 0.85 * (rest[head][2] - floor)
+    for foot in (mapped["L-Foot"], mapped["R-Foot"]):
+        assert abs(last[foot][2] - rest[foot][2]) * report["metres_per_unit"] <= 0.02  # the ankle's height, m
 
 
 def test_progress_reads_the_iteration_table_skelevo_run_prints(tmp_path):

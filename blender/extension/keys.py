@@ -32,19 +32,22 @@ def deformed_meshes(armature: bpy.types.Object) -> list[bpy.types.Object]:
 
 
 def export_rig(armature: bpy.types.Object, path: Path) -> None:
-    """Writes the armature at rest with the meshes it deforms (their skin: skelevo finds
-    the soles and the top of the head from the vertices) as a glb, creating its folder.
-    Selection and active object are put back as they were."""
-    meshes = deformed_meshes(armature)
-    if not meshes:
-        raise ValueError(f"{armature.name}: no mesh is skinned to this armature (skelevo needs its skin)")
+    """Writes the armature at rest with the meshes it deforms as a glb, creating its
+    folder: their skin is where skelevo finds the soles and the top of the head. An
+    armature that deforms no mesh (a BVH import) goes out with a stand-in skin, a point at
+    each bone's head and tail (what a BVH's joints and end sites give skelevo), made for
+    the export and removed after it. Selection and active object are put back as they were."""
+    if not armature.data.bones:
+        raise ValueError(f"{armature.name}: the armature has no bones")
     path.parent.mkdir(parents=True, exist_ok=True)
+    meshes = deformed_meshes(armature)
+    stand_in = None if meshes else _bone_points(armature)
     view_layer = bpy.context.view_layer
     selected = [o for o in view_layer.objects if o.select_get()]
     active = view_layer.objects.active
     try:
         for o in view_layer.objects:
-            o.select_set(o == armature or o in meshes)
+            o.select_set(o == armature or o in meshes or o == stand_in)
         bpy.ops.export_scene.gltf(
             filepath=str(path),
             export_format="GLB",
@@ -59,6 +62,31 @@ def export_rig(armature: bpy.types.Object, path: Path) -> None:
         for o in view_layer.objects:
             o.select_set(o in selected)
         view_layer.objects.active = active
+        if stand_in is not None:
+            mesh = stand_in.data
+            bpy.data.objects.remove(stand_in)
+            bpy.data.meshes.remove(mesh)
+
+
+def _bone_points(armature: bpy.types.Object) -> bpy.types.Object:
+    """A mesh of one sliver of a triangle per bone (its head, its tail, and a point a
+    thousandth of its length beside the head: the exporter writes faces, not loose
+    points), each weighted wholly to its bone, parented to and deformed by the armature,
+    in the scene until removed."""
+    bones = list(armature.data.bones)
+    points = []
+    for bone in bones:
+        beside = bone.head_local + bone.matrix_local.col[0].xyz * (0.001 * bone.length)
+        points += [tuple(bone.head_local), tuple(bone.tail_local), tuple(beside)]
+    mesh = bpy.data.meshes.new(f"{armature.name} skelevo points")
+    mesh.from_pydata(points, [], [(3 * k, 3 * k + 1, 3 * k + 2) for k in range(len(bones))])
+    stand_in = bpy.data.objects.new(mesh.name, mesh)
+    bpy.context.scene.collection.objects.link(stand_in)
+    stand_in.parent = armature
+    stand_in.modifiers.new("Armature", "ARMATURE").object = armature
+    for k, bone in enumerate(bones):
+        stand_in.vertex_groups.new(name=bone.name).add([3 * k, 3 * k + 1, 3 * k + 2], 1.0, "REPLACE")
+    return stand_in
 
 
 def make_action(armature: bpy.types.Object, motion: JointMotion, name: str, start_frame: int, fps: float):
