@@ -138,21 +138,24 @@ def _rolled(skeleton, task, genome):
         return bool(fitness.standing[0]), float(data.xmat[model.body("Spine3").id].reshape(3, 3)[2, 0])
 
 
-def test_a_rig_rolls_from_face_down_onto_its_back_as_a_log_with_its_arms_overhead(tmp_path):
+def test_a_rig_stops_on_its_side_with_its_arms_down_and_rolls_onto_its_back_with_them_overhead(tmp_path):
     skeleton = tmp_path / "mixamo.skeleton.toml"
     skeleton.write_text(import_rig(MIXAMO)[0])
 
-    # The shipped roll: the arms swing overhead as it turns; it lands on its back, heels
-    # down, within the roll's rise and foot-lift limits (its goal, fitness 0).
+    # The shipped roll, the arms held at the sides: it stops on its side, tipped toward its
+    # face (its lower arm and hip, behind its centre of mass, hold it there).
     reached, facing = _rolled(str(skeleton), "prone", MIXAMO_ROLL)
-    assert reached and facing > 0.95
-
-    # The same pushes with the arms held at its sides: it stops on its side (the lower arm
-    # and hip behind its centre of mass hold it), tipped toward its face.
-    task = tmp_path / "arms-at-sides.task.toml"
-    shipped = (ROOT / "src" / "skelevo" / "data" / "tasks" / "prone.task.toml").read_text()
-    key = "key_pose = { joints = { L-Shoulder = [170.0, 0.0, 0.0], R-Shoulder = [170.0, 0.0, 0.0] } }"
-    assert key in shipped
-    task.write_text(shipped.replace(key, "key_pose = { joints = {} }"))
-    reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
     assert not reached and -0.7 < facing < 0.0
+
+    # The same pushes with both shoulders flexed 170 degrees in the roll's key pose (not
+    # shipped: adult-male's prone stands in 17 of 20 seeds with it): the arms swing overhead
+    # as it turns, and it lands on its back, heels down, within the roll's rise and
+    # foot-lift limits (the roll's goal, fitness 0).
+    shipped = (ROOT / "src" / "skelevo" / "data" / "tasks" / "prone.task.toml").read_text()
+    key = "key_pose = { joints = {} }  # the tone holds the body straight while it rolls"
+    assert key in shipped
+    overhead = "key_pose = { joints = { L-Shoulder = [170.0, 0.0, 0.0], R-Shoulder = [170.0, 0.0, 0.0] } }"
+    task = tmp_path / "arms-overhead.task.toml"
+    task.write_text(shipped.replace(key, overhead))
+    reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
+    assert reached and facing > 0.95
