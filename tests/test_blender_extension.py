@@ -139,6 +139,23 @@ def test_progress_reads_the_iteration_table_skelevo_run_prints(tmp_path):
     assert progress.summary().startswith(f"iteration {progress.iteration}: 10/10 stand")
 
 
+def test_progress_of_a_staged_task_names_the_stage_and_its_own_iteration(tmp_path):
+    pipeline = _module("pipeline")
+    config = tmp_path / "quick.toml"
+    config.write_text('task = "supine"\nseed = 0\nthreads = 1\n[evolution]\npopulation = 6\nmax_iterations = 4\n')
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [SKELEVO, "run", "--config", config, "--out", out, "--no-render", "--no-export"], capture_output=True, text=True
+    )
+    progress = pipeline.Progress(step="learning")
+    for line in done.stdout.splitlines():
+        progress.read(line)
+    stages = json.loads((out / "result.json").read_text())["stages"]
+    assert progress.stage == f"stage {len(stages)}/3"
+    assert progress.iteration == stages[-1]["iterations"]  # the last stage's table, counted from 1
+    assert progress.summary().startswith(f"stage {len(stages)}/3, iteration {progress.iteration}: ")
+
+
 def test_a_failing_command_ends_the_learning_with_its_one_line_error(tmp_path):
     pipeline = _module("pipeline")
     rig = tmp_path / "missing.glb"
