@@ -90,6 +90,7 @@ def armature_alone(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) 
         "metres_per_unit": metres_per_unit,
         "action": {"name": action.name, "frames": [first, last], "mapped": mapped},
         "stand_in_removed": len(bpy.data.meshes) == meshes and all(o.type == "ARMATURE" for o in bpy.data.objects),
+        "panel_map": {b.skelevo_bone: b.rig_bone for b in armature.skelevo_bones},
         "rest": {n: list(world @ armature.data.bones[n].head_local) for n in names},
         "last": heads(armature, names, last),
     }

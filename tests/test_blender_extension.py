@@ -117,6 +117,7 @@ def test_an_armature_alone_from_a_bvh_learns_with_a_stand_in_skin_that_leaves_no
     report = _in_blender(tmp_path_factory, MIXAMO, 1)  # Blender's import of the Mixamo-named BVH, centimetres
     assert report["learn"]["result"] == ["FINISHED"] and "every skeleton stands" in report["learn"]["status"]
     assert report["stand_in_removed"]
+    assert report["panel_map"] == report["action"]["mapped"]  # learned without Detect: the panel shows the map used
     rest, last, mapped, floor = report["rest"], report["last"], report["action"]["mapped"], report["floor"]
     head = mapped["Head"]
     assert last[head][2] - floor >= 0.85 * (rest[head][2] - floor)

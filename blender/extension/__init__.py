@@ -155,11 +155,21 @@ def finish_learning(context, learning: pipeline.Learning) -> tuple[set, str]:
         return {"ERROR"}, f"skelevo: {shown['status']}"
     name = f"{keys.file_stem(pipeline.task_name(request.task))}-seed{request.seed}"
     action = keys.make_action(armature, motion, name, context.scene.frame_current, request.fps)
+    if not armature.skelevo_bones:  # the panel shows the map skelevo found, to check or edit
+        _show_map(armature, pipeline.read_bone_map(request.skeleton_file))
     verdict = "every skeleton stands" if learning.all_stand else "not every skeleton stood: the best one's motion"
     shown["status"] = f"{action.name}: {verdict}, {learning.progress.iteration} iterations"
     return (
         {"INFO"} if learning.all_stand else {"WARNING"}
     ), f"skelevo: Action {action.name!r} ({verdict}); run in {request.run_dir}"
+
+
+def _show_map(armature, bones: dict[str, str]) -> None:
+    """Puts {skelevo bone: rig bone} in the armature's panel map."""
+    armature.skelevo_bones.clear()
+    for bone, joint in bones.items():
+        item = armature.skelevo_bones.add()
+        item.skelevo_bone, item.rig_bone = bone, joint
 
 
 class SKELEVO_OT_detect_bones(bpy.types.Operator):
@@ -189,10 +199,7 @@ class SKELEVO_OT_detect_bones(bpy.types.Operator):
         except (RuntimeError, ValueError) as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
-        armature.skelevo_bones.clear()
-        for bone, joint in bones.items():
-            item = armature.skelevo_bones.add()
-            item.skelevo_bone, item.rig_bone = bone, joint
+        _show_map(armature, bones)
         self.report({"INFO"}, f"skelevo: {len(bones)} bones mapped")
         return {"FINISHED"}
 
