@@ -110,9 +110,9 @@ def start_learning(context) -> pipeline.Learning:
         raise RuntimeError("skelevo is already learning; cancel it first")
     armature, settings = _armature(context), context.scene.skelevo
     command = _skelevo(context)  # what can be refused, before anything is written
-    if settings.task == "FILE" and not Path(_task(settings)).is_file():
-        raise ValueError(f"no task file {settings.task_file!r}")
     task = _task(settings)
+    if settings.task == "FILE" and not Path(task).is_file():
+        raise ValueError(f"no task file {settings.task_file!r}")
     work = _work_dir(context, armature, task, settings.seed)
     rig = work / f"{keys.file_stem(armature.name)}.glb"
     keys.export_rig(armature, rig)

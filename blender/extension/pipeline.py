@@ -21,6 +21,7 @@ import shutil
 import signal
 import subprocess
 import threading
+import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,7 +145,8 @@ class Request:
 
 @dataclass
 class Progress:
-    """What the panel shows: the step, the run's last table row, and the last message."""
+    """What the panel shows: the step, and the run's stage and last table row; every
+    line the commands printed (where a failure's one line is found)."""
 
     step: str = "starting"
     stage: str = ""
@@ -152,7 +154,6 @@ class Progress:
     best_psi: float | None = None
     standing: int = 0
     population: int = 0
-    message: str = ""
     lines: list[str] = field(default_factory=list)
 
     def read(self, line: str) -> None:
@@ -163,8 +164,6 @@ class Progress:
             self.standing, self.population = int(row[3]), int(row[4])
         elif stage:  # "--- stage 2 of 3: crouch ---"
             self.stage, self.iteration, self.best_psi = f"stage {stage[1]}/{stage[2]}", 0, None
-        elif line.startswith("skelevo: "):
-            self.message = line.removeprefix("skelevo: ").strip()
 
     def summary(self) -> str:
         if self.step != "learning" or not self.population:
@@ -197,17 +196,11 @@ class Learning:
         whether it is still running."""
         if self.state != "running":
             return False
-        while True:
-            try:
-                self.progress.read(self._lines.get_nowait())
-            except queue.Empty:
-                break
+        self._drain()
         code = self._process.poll()
         if code is None or self._reader.is_alive():
             return True
-        self._reader.join()
-        while not self._lines.empty():
-            self.progress.read(self._lines.get_nowait())
+        self._drain()  # what it printed between the read above and its end
         step = self.STEPS[self._step][0]
         if step == "learning" and code in (0, 1):  # 1: not every skeleton stood; the best is still a motion
             self.all_stand = code == 0
@@ -225,8 +218,6 @@ class Learning:
 
     def wait(self, interval_s: float = 0.1) -> None:
         """Blocks until the commands end (scripts, tests, the operator's execute)."""
-        import time
-
         while self.poll():
             time.sleep(interval_s)
 
@@ -238,6 +229,13 @@ class Learning:
         process = self._process
         if process.poll() is None:
             _stop(process)
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                self.progress.read(self._lines.get_nowait())
+            except queue.Empty:
+                return
 
     def _start_next(self) -> None:
         self._step += 1
