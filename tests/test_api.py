@@ -139,3 +139,24 @@ def test_overrides_by_key_or_by_section_reach_the_same_config():
     with pytest.raises(skelevo.ConfigError) as error:
         skelevo.load_config(sigmaa=0.2)
     assert error.value.field == "sigmaa"
+
+
+def test_the_motions_the_evolution_keeps_are_those_a_fresh_simulation_of_the_run_gives(library_run):
+    from skelevo.evaluator import Evaluator
+    from skelevo.motion import RunSimulations
+
+    run, _ = library_run
+    record = RunRecord.load(run.directory)
+    genomes = {member.forces.tobytes(): member.forces for row in record.history for member in row.members}
+    with Evaluator(skelevo.load_config(**SMALL)) as evaluator:
+        evaluator.keep_motions()
+        for genome in reversed(list(genomes.values())):  # one at a time, in another order than the evolution's
+            evaluator(genome[None, :])
+    kept = RunSimulations(run.directory, threads=1, kept=evaluator.motions).of()
+    fresh = RunSimulations(run.directory, threads=1).of()
+    assert len(kept.qpos) == len(fresh.qpos) == len(genomes)
+    for j, genome in enumerate(kept.forces):
+        assert kept.qpos[j] is evaluator.motions[genome.tobytes()].qpos  # taken, not simulated again
+        assert np.array_equal(kept.qpos[j], fresh.qpos[j])  # to the bit: batch and order do not matter
+    assert np.array_equal(kept.settled, fresh.settled) and np.array_equal(kept.psi, fresh.psi)
+    assert np.array_equal(kept.motion_of, fresh.motion_of)

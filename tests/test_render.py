@@ -251,11 +251,11 @@ def test_a_rendering_process_that_fails_says_why_and_leaves_the_run_directory_as
     assert (copy / "run.mp4").read_bytes() == (run_dir / "run.mp4").read_bytes()
 
 
-def test_skelevo_run_simulates_each_genome_once_for_its_video_and_3d_view_and_writes_what_each_writes_alone(
+def test_skelevo_run_simulates_nothing_again_for_its_exports_video_and_3d_view_and_writes_what_each_writes_alone(
     tmp_path, monkeypatch
 ):
     require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
-    simulated = []  # genomes replayed with their trajectories after the evolution, per batch
+    simulated = []  # genomes simulated again after the evolution, per batch
     evaluate = motion.evaluate
 
     def counted(simulator, goal, genomes, keep_trajectory=False):
@@ -266,8 +266,7 @@ def test_skelevo_run_simulates_each_genome_once_for_its_video_and_3d_view_and_wr
     out = tmp_path / "run"
     assert main(["run", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]) in (0, 1)
     history = RunRecord.load(out).history
-    distinct = np.unique([member.forces for row in history for member in row.members], axis=0)
-    assert sum(simulated) == len(distinct) + 1  # the video's and the view's once, the best's export once more
+    assert sum(simulated) == 0  # the evolution kept every motion: the exports, video and view take them
     glbs = sorted(out.glob("population-*.glb"))
     assert [p.name for p in glbs] == [f"population-{i}.glb" for i in range(1, len(history) + 1)]
     alone = tmp_path / "alone"

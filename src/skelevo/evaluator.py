@@ -34,6 +34,16 @@ def evaluate(
     return score(simulator.scene, goal, genomes, outcome), outcome
 
 
+@dataclasses.dataclass(frozen=True)
+class KeptMotion:
+    """One genome's simulated motion, as an evaluation left it (``Evaluator.keep_motions``)."""
+
+    qpos: np.ndarray  # (steps x nq) at the physics timestep, from time 0 until it settled or ended
+    settled: bool
+    psi: float
+    standing: bool
+
+
 def merge(parts: list[Fitness]) -> Fitness:
     """Returns the fitness of consecutive batches as one, in the order of ``parts``."""
     return Fitness(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Fitness)})
@@ -71,6 +81,14 @@ class Evaluator:
         self.scene: Scene = make_scene(config, start)
         self.goal: Goal | StageGoal = make_goal(self.scene)
         self.simulator = Simulator(self.scene, threads=config.threads if threads is None else threads)
+        # Genome bytes -> its motion, once keep_motions() is called: what a run's video and
+        # 3D view show, kept from the evolution's own simulations instead of simulated again.
+        self.motions: dict[bytes, KeptMotion] | None = None
+
+    def keep_motions(self) -> None:
+        """From now on, keeps the motion of every genome evaluated (``motions``)."""
+        if self.motions is None:
+            self.motions = {}
 
     @property
     def plan(self) -> ImpulsePlan:
@@ -86,7 +104,17 @@ class Evaluator:
 
     def __call__(self, genomes: np.ndarray) -> Fitness:
         """Returns the fitness of each genome (n x n_active impulses, N·s)."""
-        return evaluate(self.simulator, self.goal, genomes)[0]
+        fitness, outcome = evaluate(self.simulator, self.goal, genomes, keep_trajectory=self.motions is not None)
+        if self.motions is not None:
+            nq = self.scene.model.nq
+            for k, genome in enumerate(np.atleast_2d(np.asarray(genomes, dtype=float))):
+                self.motions[genome.tobytes()] = KeptMotion(
+                    outcome.trajectory[k][:, 1 : 1 + nq].copy(),
+                    bool(outcome.settled[k]),
+                    float(fitness.psi[k]),
+                    bool(fitness.standing[k]),
+                )
+        return fitness
 
     def close(self) -> None:
         self.simulator.close()

@@ -292,19 +292,21 @@ def run(
         config, screen = (config, None) if config.stages else screen_bones(config, say)
         directory = Path(out) if out is not None else default_directory(config)
         resuming = rundir.choose(directory, config, force)
+    kept = None
     if config.stages:
         _evolve_stages_in(directory, config, resuming, backend, say, on_iteration)
     else:
         options = {"address": address, "workers": workers, "batch_size": batch_size}
-        _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
+        kept = _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
     done = RunRecord.load(directory)
-    if export:
-        _export_best(directory, warning)
-    say(f"{_verdict(done)}; wrote {directory / 'result.json'}")
     from skelevo.motion import RunSimulations
 
-    # The video and the report's 3D view (its population glbs) share one simulation of the run.
-    simulations = RunSimulations(directory, config.threads)
+    # The exports, the video and the report's 3D view (its population glbs) share one
+    # simulation of the run: the motions the evolution kept, and any it did not.
+    simulations = RunSimulations(directory, config.threads, kept=None if config.stages else kept)
+    if export:
+        _export_best(directory, warning, simulations)
+    say(f"{_verdict(done)}; wrote {directory / 'result.json'}")
     if render:
         from skelevo.render import FPS, WIDTH, NoOpenGL
 
@@ -331,11 +333,13 @@ def _evolve_in(
     options: dict,
     say: Say,
     on_iteration: Callable[[IterationRecord], None] | None,
-) -> None:
+) -> dict | None:
     """Evolves in the run directory, checkpointing each iteration, and writes
-    result.json."""
+    result.json. Returns the motions of the genomes it simulated (``Evaluator.keep_motions``;
+    None from a backend that keeps none, Ray's)."""
     from skelevo import rundir
     from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
+    from skelevo.evaluator import Evaluator
     from skelevo.evolution import replay
     from skelevo.results import iteration_record, jsonable, machine_info, result_record, resumed_timings, write_json
 
@@ -349,6 +353,8 @@ def _evolve_in(
     with rundir.interrupts_as_keyboard_interrupt(), open_evaluator(config, source, backend, **options) as evaluator:
         scene = evaluator.scene  # bad bones or poses fail above, before any file
         described = evaluator.describe()
+        if isinstance(evaluator, Evaluator):
+            evaluator.keep_motions()
         optimizer = make_optimizer(evaluator, config)
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
         _make_dir(out)
@@ -403,6 +409,7 @@ def _evolve_in(
         _add_polish(record, polished, scene, config.threads)
     _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
+    return evaluator.motions if isinstance(evaluator, Evaluator) else None
 
 
 def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Say):
@@ -534,12 +541,13 @@ def _add_realism(record: dict, scene, result: EvolutionResult, threads: int) -> 
     record["best"]["realism"] = None if measures is None else measures.to_json()
 
 
-def _export_best(directory: Path, warning: Say) -> None:
-    """Writes best.bvh and best.glb; a failure costs the run nothing but a warning."""
+def _export_best(directory: Path, warning: Say, simulations) -> None:
+    """Writes best.bvh and best.glb (the motion from simulations, ``motion.RunSimulations``);
+    a failure costs the run nothing but a warning."""
     from skelevo.exports import export_motion
 
     try:
-        export_motion(directory)
+        export_motion(directory, simulations=simulations)
     except Exception as exc:  # the run's results are written; the export is a convenience
         warning(f"warning: export of the best motion failed ({type(exc).__name__}: {exc})")
 

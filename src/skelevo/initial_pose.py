@@ -26,7 +26,7 @@ import numpy as np
 
 from skelevo.config import Config, PoseConfig, StartConfig, line_of
 from skelevo.errors import ConfigError
-from skelevo.model import BuiltModel, pose_qpos
+from skelevo.model import BuiltModel, PosePlacer, pose_qpos
 from skelevo.tasks import load_task
 
 
@@ -166,6 +166,7 @@ def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
     if poses.reach != "script":  # the start pose is placed: no motion before the settling
         return np.empty((0, built.model.nq))
     frames = max(2, int(round(poses.script_time / h)))
+    place = PosePlacer(built)
     script = []
     for s in np.linspace(0.0, 1.0, frames):
         s = 0.5 - 0.5 * math.cos(math.pi * s)  # ease in and out
@@ -177,7 +178,7 @@ def lying_to_seated(built: BuiltModel, config: Config) -> np.ndarray:
             for name, n in ((j.name, len(j.dofs)) for j in built.skeleton.joints if j.type == "hinge")
         }
         pitch = (1 - s) * poses.lying.root_pitch + s * poses.seated.root_pitch
-        script.append(pose_qpos(built, joints, pitch))
+        script.append(place(joints, pitch))
     return np.array(script)
 
 

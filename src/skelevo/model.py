@@ -237,21 +237,34 @@ def pose_qpos(built: BuiltModel, joints: dict[str, list[float]], root_pitch_deg:
     """Returns qpos for a pose: hinge angles in degrees per joint, the root pitched forward
     by root_pitch_deg about the lateral axis, lifted so that its lowest point touches the
     floor and shifted so that the feet's centre is at x = y = 0. Shape (nq,)."""
-    model = built.model
-    qpos = model.qpos0.copy()
-    for name, angles in joints.items():
-        for adr, angle in zip(built.hinge_qpos[name], angles, strict=True):
-            qpos[adr] = math.radians(angle)
-    qpos[3:7] = _quat_from_axis_angle([0, 1, 0], math.radians(root_pitch_deg))
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos
-    mujoco.mj_kinematics(model, data)
-    lowest = min(lowest_point(model, data, g) for g in range(model.ngeom) if model.geom_bodyid[g] != 0)
-    soles = np.array([data.site(s).xpos for s in range(model.nsite) if ":sole" in model.site(s).name])
-    qpos[0] -= soles[:, 0].mean()
-    qpos[1] -= soles[:, 1].mean()
-    qpos[2] -= lowest
-    return qpos
+    return PosePlacer(built)(joints, root_pitch_deg)
+
+
+class PosePlacer:
+    """``pose_qpos`` for many poses of one model (a scripted motion's frames): the model's
+    bones and soles looked up once, one MjData; the same arithmetic, so the same qpos."""
+
+    def __init__(self, built: BuiltModel):
+        model = self.model = built.model
+        self.built, self.data = built, mujoco.MjData(model)
+        self.bone_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+        self.sole_sites = [s for s in range(model.nsite) if ":sole" in model.site(s).name]
+
+    def __call__(self, joints: dict[str, list[float]], root_pitch_deg: float = 0.0) -> np.ndarray:
+        model, data = self.model, self.data
+        qpos = model.qpos0.copy()
+        for name, angles in joints.items():
+            for adr, angle in zip(self.built.hinge_qpos[name], angles, strict=True):
+                qpos[adr] = math.radians(angle)
+        qpos[3:7] = _quat_from_axis_angle([0, 1, 0], math.radians(root_pitch_deg))
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        lowest = min(lowest_point(model, data, g) for g in self.bone_geoms)
+        soles = data.site_xpos[self.sole_sites]
+        qpos[0] -= soles[:, 0].mean()
+        qpos[1] -= soles[:, 1].mean()
+        qpos[2] -= lowest
+        return qpos
 
 
 def seat_under_hips(built: BuiltModel, qpos: np.ndarray, seat: SeatConfig) -> Prop:

@@ -18,8 +18,9 @@ import numpy as np
 from skelevo import rundir
 from skelevo.config import Config
 from skelevo.errors import ConfigError
-from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evaluator import Evaluator, KeptMotion, evaluate
 from skelevo.fitness import Goal
+from skelevo.model import BuiltModel
 from skelevo.record import IterationRecord, RunRecord
 from skelevo.rundir import stored_config
 from skelevo.simulation import Scene
@@ -162,16 +163,18 @@ def replay(run_dir: Path, member: int | None = None, iteration: int | None = Non
     (1-based; default the last) of a finished run. Of a staged run with neither given:
     the whole motion, every stage's best in sequence (``staged_motion``)."""
     if member is None and iteration is None and RunRecord.load(Path(run_dir)).stages:
-        return staged_motion(run_dir)
+        return staged_motion(run_dir)[0]
     return replay_members(run_dir, [member], iteration).motions[0]
 
 
-def staged_motion(run_dir: Path) -> Motion:
+def staged_motion(run_dir: Path, simulations: RunSimulations | None = None) -> tuple[Motion, BuiltModel]:
     """Returns the whole motion of a staged run: the best skeleton of each stage's last
     iteration, from that stage's start until it settled, stage after stage (each stage
-    starts where the one before ended), (frames x nq) at the physics timestep."""
+    starts where the one before ended), (frames x nq) at the physics timestep; and the
+    built model of its first stage. simulations: the run's, to take the motions from."""
     stages = RunRecord.load(Path(run_dir)).stages
-    motions = [replay_members(run_dir, [None], None, stage=k).motions[0] for k in range(len(stages))]
+    replays = [replay_pairs(run_dir, [(None, None)], stage=k, simulations=simulations) for k in range(len(stages))]
+    motions = [replayed.motions[0] for replayed in replays]
     return Motion(
         qpos=np.vstack([m.qpos for m in motions]),
         rise_start=motions[0].rise_start,
@@ -179,7 +182,7 @@ def staged_motion(run_dir: Path) -> Motion:
         forces=np.concatenate([m.forces for m in motions]),
         fitness=motions[-1].fitness,
         standing=motions[-1].standing,
-    )
+    ), replays[0].scene.built
 
 
 def frames_at(motion: Motion, fps: float) -> np.ndarray:
@@ -237,11 +240,19 @@ class SimulatedRun:
         return int(same[0])
 
 
-def simulate_run(run_dir: Path, threads: int | None = None, batch: int = 16, stage: int | None = None) -> SimulatedRun:
+def simulate_run(
+    run_dir: Path,
+    threads: int | None = None,
+    batch: int = 16,
+    stage: int | None = None,
+    kept: dict[bytes, KeptMotion] | None = None,
+) -> SimulatedRun:
     """Returns every distinct genome of a whole run (of a staged run: of one stage,
     0-based, default the last run) simulated once (elites repeat across iterations), on
     threads native threads (None: the run config's); checks that each has the fitness the
-    run recorded."""
+    run recorded. kept: motions the run's own evaluations kept (``Evaluator.keep_motions``,
+    genome bytes -> motion), taken instead of simulating those genomes again."""
+    kept = kept or {}
     run_dir = Path(run_dir)
     result, evaluator = open_run(run_dir, threads, stage)
     with evaluator:
@@ -261,17 +272,25 @@ def simulate_run(run_dir: Path, threads: int | None = None, batch: int = 16, sta
                     recorded.append(member.fitness)
                 indices.append(distinct[forces.tobytes()])
             motion_of.append(indices)
-        qpos, settled, psi, standing = [], [], [], []
+        motions: dict[int, KeptMotion] = {j: kept[g.tobytes()] for j, g in enumerate(genomes) if g.tobytes() in kept}
+        missing = [j for j in range(len(genomes)) if j not in motions]
         nq = scene.model.nq
-        for start in range(0, len(genomes), batch):
-            chunk = np.array(genomes[start : start + batch])
-            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, chunk, keep_trajectory=True)
-            if not np.array_equal(fitness.psi, recorded[start : start + batch]):
-                raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
-            qpos += [trajectory[:, 1 : 1 + nq].copy() for trajectory in outcome.trajectory]  # the rest is not needed
-            settled += list(outcome.settled)
-            psi += list(fitness.psi)
-            standing += list(fitness.standing)
+        for start in range(0, len(missing), batch):
+            chunk = missing[start : start + batch]
+            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, np.array([genomes[j] for j in chunk]), True)
+            for k, j in enumerate(chunk):  # of each trajectory's state, only qpos is needed
+                motions[j] = KeptMotion(
+                    outcome.trajectory[k][:, 1 : 1 + nq].copy(),
+                    bool(outcome.settled[k]),
+                    float(fitness.psi[k]),
+                    bool(fitness.standing[k]),
+                )
+        if any(motions[j].psi != recorded[j] for j in range(len(genomes))):
+            raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
+        qpos = [motions[j].qpos for j in range(len(genomes))]
+        settled = [motions[j].settled for j in range(len(genomes))]
+        psi = [motions[j].psi for j in range(len(genomes))]
+        standing = [motions[j].standing for j in range(len(genomes))]
     return SimulatedRun(
         history,
         scene,
@@ -290,17 +309,22 @@ class RunSimulations:
     what the video (``replay_run``) and the 3D view's population glbs (``replay_pairs``)
     of one ``skelevo run`` share, rather than simulating the run twice."""
 
-    def __init__(self, run_dir: Path, threads: int | None = None):
-        """threads: native threads of the simulations (None: the run config's)."""
-        self.run_dir, self.threads = Path(run_dir), threads
+    def __init__(self, run_dir: Path, threads: int | None = None, kept: dict[bytes, KeptMotion] | None = None):
+        """threads: native threads of the simulations (None: the run config's). kept: the
+        motions that the evolution of a run without stages kept (``Evaluator.keep_motions``),
+        so that only the genomes it did not keep (those of a resumed run's earlier
+        iterations) are simulated."""
+        self.run_dir, self.threads, self.kept = Path(run_dir), threads, kept
         self._runs: dict[int | None, SimulatedRun] = {}
 
     def of(self, stage: int | None = None) -> SimulatedRun:
         """Returns the simulation of the run (of a staged run: of stage ``stage``, 0-based,
         default the last run)."""
-        k = RunRecord.load(self.run_dir).stage_index(stage)
+        record = RunRecord.load(self.run_dir)
+        k = record.stage_index(stage)
         if k not in self._runs:
-            self._runs[k] = simulate_run(self.run_dir, self.threads, stage=k)
+            kept = None if record.stages else self.kept
+            self._runs[k] = simulate_run(self.run_dir, self.threads, stage=k, kept=kept)
         return self._runs[k]
 
 

@@ -84,8 +84,9 @@ def _boxes(goal: Goal | StageGoal, shift: tuple[float, float, float]) -> list[di
 
 
 def _packed(path: Path) -> str:
-    """Returns a file gzipped (deterministically: no time stamp) and base64-coded."""
-    return base64.b64encode(gzip.compress(path.read_bytes(), 6, mtime=0)).decode("ascii")
+    """Returns a file gzipped (deterministically: no time stamp) and base64-coded. Level 1:
+    the default run's 8 glbs in 0.30 s instead of 0.50 s (level 6), 5 % larger."""
+    return base64.b64encode(gzip.compress(path.read_bytes(), 1, mtime=0)).decode("ascii")
 
 
 def view_data(run_dir: Path, simulations: RunSimulations | None = None) -> dict:

@@ -54,33 +54,48 @@ def motion_tracks(run_dir: Path, members: list[int | None], iteration: int | Non
     return [(pose_track(built, frames_at(m, fps), fps), m) for m in replayed.motions], built.skeleton
 
 
-def motion_frames(run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30):
+def motion_frames(
+    run_dir: Path,
+    member: int | None = None,
+    iteration: int | None = None,
+    fps: int = 30,
+    simulations: RunSimulations | None = None,
+):
     """Returns (qpos at fps (frames x nq), the built model, the motion) of one member's
     whole motion (1-based; default the best) at an iteration (1-based; default the last);
-    of a staged run, the best of each stage in sequence."""
+    of a staged run, the best of each stage in sequence. simulations: the run's, to take
+    the motion from rather than simulate it (``motion.RunSimulations``)."""
     check_fps(fps)
-    if RunRecord.load(run_dir).stages:
+    record = RunRecord.load(run_dir)
+    if record.polished is not None:
+        simulations = None  # the polished best is no genome of the run's iterations: simulated here
+    if record.stages:
         if member is not None or iteration is not None:
             raise ConfigError(
                 "a staged run exports the best of each stage in sequence; leave out {member} and {iteration}",
                 mentions=("member", "iteration"),
             )
-        motion = staged_motion(run_dir)
-        built = replay_members(run_dir, [None], None, stage=0).scene.built
+        motion, built = staged_motion(run_dir, simulations)
     else:
-        replayed = replay_members(run_dir, [member], iteration)
+        replayed = replay_pairs(run_dir, [(iteration, member)], simulations=simulations)
         motion, built = replayed.motions[0], replayed.scene.built
     return frames_at(motion, fps), built, motion
 
 
 def export_motion(
-    run_dir: Path, member: int | None = None, iteration: int | None = None, fps: int = 30, name: str = "best"
+    run_dir: Path,
+    member: int | None = None,
+    iteration: int | None = None,
+    fps: int = 30,
+    name: str = "best",
+    simulations: RunSimulations | None = None,
 ) -> Export:
     """Writes <name>.bvh and <name>.glb of one member's motion (1-based; default the
-    best) at an iteration (1-based; default the last) into run_dir."""
+    best) at an iteration (1-based; default the last) into run_dir; simulations: the
+    run's, to take the motion from (the same files)."""
     started = time.perf_counter()
     run_dir = Path(run_dir)
-    frames, built, motion = motion_frames(run_dir, member, iteration, fps)
+    frames, built, motion = motion_frames(run_dir, member, iteration, fps, simulations)
     track, bones = pose_track(built, frames, fps), built.skeleton
     files = {
         run_dir / f"{name}.bvh": bvh_text(track, bones).encode(),
