@@ -277,7 +277,8 @@ def simulate_run(
         nq = scene.model.nq
         for start in range(0, len(missing), batch):
             chunk = missing[start : start + batch]
-            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, np.array([genomes[j] for j in chunk]), True)
+            forces = np.array([genomes[j] for j in chunk])
+            fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
             for k, j in enumerate(chunk):  # of each trajectory's state, only qpos is needed
                 motions[j] = KeptMotion(
                     outcome.trajectory[k][:, 1 : 1 + nq].copy(),
