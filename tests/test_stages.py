@@ -264,6 +264,29 @@ def test_bench_realism_of_a_staged_task_measures_the_last_stages_best_as_the_run
     assert (one["success"], one["iterations"]) == (recorded["success"], recorded["iterations"])
 
 
+def test_the_whole_get_up_is_timed_from_the_first_drive_and_holds_each_stages_rest_before_it_hands_over(quick):
+    from skelevo.motion import replay_members
+    from skelevo.realism import measure_getup
+
+    config, reference = quick
+    stages = [replay_members(reference, [None], None, stage=k) for k in range(2)]  # the sit, then the crouch's best
+    getup = measure_getup([(replayed.scene, replayed.motions[0].forces) for replayed in stages])
+    sit_hold = load_config(config).stages[0].hold_time  # s the sit rests, every joint still, before it hands over
+    assert getup.duration_s == pytest.approx(sum(getup.stages_s), abs=1e-9)
+    assert getup.stages_s[0] >= sit_hold and getup.still_s >= sit_hold
+    sit_alone = measure_getup([(stages[0].scene, stages[0].motions[0].forces)])
+    assert sit_alone.duration_s < getup.duration_s  # the crouch goes on from where the sit rested
+
+
+def test_a_staged_run_that_stands_records_its_whole_get_up_beside_its_last_stages_rise(tmp_path):
+    config = skelevo.load_config(task="floor-sit", seed=1, threads=1)  # crouch in 4 iterations, stand in 18
+    run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
+    best = run.record.document["best"]
+    assert run.record.success and set(best["getup"]) == {"duration_s", "still_s", "stages_s"}
+    assert best["getup"]["stages_s"][-1] >= best["realism"]["rise_duration_s"] - 0.05  # the stand is the last part
+    assert best["getup"]["duration_s"] > best["realism"]["rise_duration_s"] + config.stages[0].hold_time
+
+
 def test_a_staged_run_of_the_library_names_its_arguments_not_flags(quick, tmp_path):
     with pytest.raises(ConfigError) as error:
         skelevo.run(quick[0], out=tmp_path / "ray", backend="ray", render=False, export=False)

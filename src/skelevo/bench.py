@@ -292,6 +292,8 @@ def bodies_markdown(task: str, rows: list[dict]) -> str:
 HUMAN = {
     "rise_duration_s": "chair 1.6-1.8 s (Greve et al. 2013; Hayamizu et al. 2025); "
     "floor 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
+    "getup_duration_s": "floor to stand 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
+    "getup_still_s": "0: people rise without resting between postures",
     "foot_slide_m": "0: planted feet (foot skate is the artefact animators reject first)",
     "deepest_overlap_m": "0: a body does not pass through itself",
     "peak_trunk_flexion_deg": "chair: 34-37 (Greve et al. 2013)",
@@ -304,17 +306,20 @@ HUMAN = {
 def realism_one(config: Config, seed: int, threads: int) -> dict:
     """Returns one run's outcome and the realism measures of its best motion (the best
     member of its last iteration), as ``skelevo run`` records them in best.realism."""
-    from skelevo.realism import measure_population
+    from skelevo.realism import measure_getup, measure_population
 
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
+    getup = None
     if config.stages:  # stage by stage; the measures of the last stage's best, as best.realism
-        from skelevo.stages import run_stages
+        from skelevo.stages import handed_over, run_stages
 
         runs = run_stages(config, None, threads=threads)
         result, scene = runs[-1].result, runs[-1].scene
         success = len(runs) == len(config.stages) and result.success
         iterations, evaluations = sum(r.result.iterations for r in runs), sum(r.result.evaluations for r in runs)
+        if success:
+            getup = measure_getup(handed_over(runs))
     else:
         with Evaluator(config, threads=threads) as evaluator:
             result = evolve(evaluator, config)
@@ -329,6 +334,7 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
         "wall_s": time.perf_counter() - started,
         "best_standing": bool(last.standing[last.best]),
         "realism": None if measures is None else measures.to_json(),
+        **({"getup": getup.to_json()} if getup is not None else {}),
     }
 
 
@@ -361,6 +367,10 @@ def realism(config: Config, seeds: list[int], threads: int, progress: Callable[[
         "tone_work_J_per_kg": spread([r["tone_work_J_per_kg"] for r in standing], "max"),
         "impulse_bw": spread([r["impulse_bw"] for r in standing], "max"),
     }
+    getups = [r["getup"] for r in runs if r.get("getup")]
+    if getups:  # a staged task: its whole get-up, as people's floor-to-stand is timed
+        summary["getup_duration_s"] = spread([g["duration_s"] for g in getups], "max")
+        summary["getup_still_s"] = spread([g["still_s"] for g in getups], "max")
     return {
         "runs": len(runs),
         "successes": sum(r["success"] for r in runs),
@@ -374,7 +384,8 @@ def realism(config: Config, seeds: list[int], threads: int, progress: Callable[[
 def realism_markdown(res: dict) -> str:
     units = {"foot_slide_m": "m (the worse foot)", "steps": "", "deepest_overlap_m": "m", "rise_duration_s": "s",
              "peak_hip_flexion_deg": "deg", "peak_knee_flexion_deg": "deg", "peak_trunk_flexion_deg": "deg",
-             "jitter_rad_s2": "rad/s^2", "tone_work_J_per_kg": "J/kg", "impulse_bw": "x body weight x 1 s"}  # fmt: skip
+             "jitter_rad_s2": "rad/s^2", "tone_work_J_per_kg": "J/kg", "impulse_bw": "x body weight x 1 s",
+             "getup_duration_s": "s, the whole staged get-up", "getup_still_s": "s of it at rest"}  # fmt: skip
     rows = [
         (
             f"{name} ({unit})" if unit else name,
@@ -383,6 +394,7 @@ def realism_markdown(res: dict) -> str:
             res["human"].get(name, "-"),
         )  # fmt: skip
         for name, unit in units.items()
+        if name in res["summary"]
         for v in [res["summary"][name]]
     ]
     head = f"the best motions of the {res['successes']} of {res['runs']} runs that succeeded\n\n"

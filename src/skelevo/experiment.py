@@ -528,6 +528,12 @@ def _evolve_stages_in(
             raise RunInterrupted(out, saved_stage(out)[1]) from None
     record = staged_record(config, runs, {"optimizer": config.evolution.optimizer})
     _add_realism(record, runs[-1].scene, runs[-1].result, config.threads)  # the last stage's best
+    if record["success"]:  # and the whole get-up, every stage's best in sequence
+        from skelevo.realism import measure_getup
+        from skelevo.stages import handed_over
+
+        getup = measure_getup(handed_over(runs))
+        record["best"]["getup"] = None if getup is None else getup.to_json()
     write_json(out / "result.json", record)
 
 

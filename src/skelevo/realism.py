@@ -220,3 +220,63 @@ def measure_population(scene: Scene, genomes: np.ndarray, threads: int = 0) -> l
         None if diverged else measure(scene, np.vstack([scene.seated_state, states]), genome)
         for states, genome, diverged in zip(outcome.trajectory, genomes, outcome.diverged, strict=True)
     ]
+
+
+@dataclass(frozen=True)
+class GetUp:
+    """A staged run's whole get-up (every stage's best in sequence, each stage starting
+    where the one before rested), timed as people's floor-to-stand is: times in s.
+
+    The realism measures of ``Realism`` are the last stage's (its rise from the crouch);
+    a person's floor-to-stand time (4.1 ± 1.1 s, Bohannon and Lusardi 2004) is the whole
+    get-up, and so is this."""
+
+    duration_s: float | None  # from the first drive (tone ramp or impulse) to the CoM within 5 % of its final height
+    still_s: float  # of it, the time the body rested (every joint slower than physics.static_speed)
+    stages_s: list[float]  # each stage's share of duration_s, in stage order
+
+    def to_json(self) -> dict:
+        return {k: _rounded(v) for k, v in asdict(self).items()}
+
+
+def measure_getup(stages: list[tuple[Scene, np.ndarray]]) -> GetUp | None:
+    """Returns the whole get-up of a staged run's best motion: stages holds, in order, each
+    stage's scene and the genome (n_genes,) N·s of the best it handed over (the last
+    stage's: its best). Each is simulated again (one thread); None if one diverged."""
+    from skelevo.simulation import Simulator
+
+    com, still, stage_of = [], [], []
+    for k, (scene, genome) in enumerate(stages):
+        with Simulator(scene, threads=1) as simulator:
+            outcome = simulator.run(np.atleast_2d(genome), keep_trajectory=True)
+        if outcome.diverged[0]:
+            return None
+        model = scene.model
+        states = np.vstack([scene.seated_state, outcome.trajectory[0]])
+        if k:  # a stage's start is the step the one before ended at: counted once
+            states = states[1:]
+        data = mujoco.MjData(model)
+        root = scene.built.body_ids[0]
+        for row in states:
+            data.qpos[:] = row[1 : 1 + model.nq]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            com.append(data.subtree_com[root, 2])
+        speed = np.abs(states[:, 1 + model.nq : 1 + model.nq + model.nv]).max(axis=1)
+        still += list(speed < scene.config.physics.static_speed)
+        stage_of += [k] * len(states)
+    com, still, stage_of = np.array(com), np.array(still), np.array(stage_of)
+    first_scene = stages[0][0]
+    # A person's get-up is timed from the first movement: here the first stage's tone ramp
+    # or its first impulse, whichever drives the body first.
+    h = first_scene.timestep
+    first = min(int(first_scene.plan.steps.min()), int(round(first_scene.config.tone.ramp_start / h)))
+    arrived = np.nonzero(np.abs(com[first:] - com[-1]) <= RISEN * com[-1])[0]
+    if not len(arrived):
+        return GetUp(None, float(still[first:].sum() * h), [])
+    span = slice(first, first + int(arrived[0]))
+    return GetUp(
+        duration_s=float(arrived[0] * h),
+        still_s=float(still[span].sum() * h),
+        stages_s=[float((stage_of[span] == k).sum() * h) for k in range(len(stages))],
+    )

@@ -119,6 +119,12 @@ def settled_end(evaluator: Evaluator, genome: np.ndarray) -> StageStart:
     return StageStart(state, evaluator.scene.key_pose)
 
 
+def handed_over(runs: list[StageRun]) -> list[tuple[Scene, np.ndarray]]:
+    """Returns each stage's scene and the genome (n_genes,) N·s of the best it handed over
+    (of the last stage, its best): the staged run's whole motion (``realism.measure_getup``)."""
+    return [(run.scene, run.result.history[-1].forces[run.result.history[-1].best]) for run in runs]
+
+
 def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
     path = out / start_file(k)
     if resuming and path.is_file():
