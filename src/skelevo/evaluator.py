@@ -84,10 +84,13 @@ class Evaluator:
         # Genome bytes -> its motion, once keep_motions() is called: what a run's video and
         # 3D view show, kept from the evolution's own simulations instead of simulated again.
         self.motions: dict[bytes, KeptMotion] | None = None
+        self._keeping = False
 
-    def keep_motions(self) -> None:
-        """From now on, keeps the motion of every genome evaluated (``motions``)."""
-        if self.motions is None:
+    def keep_motions(self, keep: bool = True) -> None:
+        """From now on, keeps the motion of every genome evaluated in ``motions`` (keep
+        False: stops keeping them, and keeps those kept)."""
+        self._keeping = keep
+        if keep and self.motions is None:
             self.motions = {}
 
     @property
@@ -104,8 +107,8 @@ class Evaluator:
 
     def __call__(self, genomes: np.ndarray) -> Fitness:
         """Returns the fitness of each genome (n x n_active impulses, N·s)."""
-        fitness, outcome = evaluate(self.simulator, self.goal, genomes, keep_trajectory=self.motions is not None)
-        if self.motions is not None:
+        fitness, outcome = evaluate(self.simulator, self.goal, genomes, keep_trajectory=self._keeping)
+        if self._keeping:
             nq = self.scene.model.nq
             for k, genome in enumerate(np.atleast_2d(np.asarray(genomes, dtype=float))):
                 self.motions[genome.tobytes()] = KeptMotion(

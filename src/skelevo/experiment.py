@@ -383,6 +383,8 @@ def _evolve_in(
                 say(f"resuming after iteration {so_far.iterations} ({out / CHECKPOINT})")
                 tell(so_far.history)
             result = evolve(evaluator, config, optimizer, so_far, on_step)
+            if isinstance(evaluator, Evaluator):
+                evaluator.keep_motions(False)  # the polish's genomes are no member of the iterations
             polished = _polish(evaluator, config, result, say) if config.evolution.polish and result.success else None
         except KeyboardInterrupt:
             raise RunInterrupted(out, saved_iteration(out)) from None
