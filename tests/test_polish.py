@@ -65,3 +65,28 @@ def test_a_polish_clone_moves_only_the_genes_it_was_asked_to():
     assert np.all(
         np.count_nonzero(mutate_some(np.random.default_rng(0), parent, 5, np.full(11, 0.5), 11) != parent, axis=1) == 11
     )
+
+
+def test_polish_with_a_slide_weight_ranks_by_impulse_plus_slide_and_keeps_every_skeleton_standing(
+    evaluator, standing_population
+):
+    population, impulse = standing_population
+    slide = evaluator(population).foot_slide
+    weight = 2.0  # x body weight x 1 s per metre of the worse foot's slide
+    polished = polish(
+        evaluator,
+        evaluator.plan,
+        population,
+        impulse,
+        3,
+        0.3,
+        3,
+        np.random.default_rng(0),
+        slide=slide,
+        slide_weight=weight,
+    )
+    again = evaluator(polished.population)
+    assert again.standing.all()
+    assert np.array_equal(again.foot_slide, polished.slide) and np.array_equal(again.impulse_bw, polished.impulse)
+    need, was = polished.impulse + weight * polished.slide, impulse + weight * slide
+    assert np.all(need <= was) and need[polished.best] == need.min() <= was.min()  # no member's need grew

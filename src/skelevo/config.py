@@ -406,6 +406,9 @@ class EvolutionConfig(_Section):
     polish_genes: Annotated[int, Field(ge=1, le=10_000)] = 3
     """How many genes, drawn at random, each polish clone's mutation moves (all of them
     when at least the genome's length)."""
+    polish_slide_weight: NonNegativeFloat = 0.0
+    """x body weight x 1 s per metre: polish ranks by impulse + this x the worse foot's
+    slide on the floor (0: by impulse alone)."""
     optimizer: OptimizerName = "paper"
     """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
     per iteration. 'random': uniform random search, 'population' genomes per iteration.

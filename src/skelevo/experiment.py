@@ -425,6 +425,9 @@ def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Sa
     evolution = config.evolution
     impulse = last.skeletons["impulse_bw"]
     rng = np.random.default_rng([config.seed, 3])
+    weight = evolution.polish_slide_weight
+    # The members' foot slide is not recorded by the evolution: simulated once more when it counts.
+    slide = evaluator(last.forces).foot_slide if weight > 0 else None
     polished = polish(
         evaluator,
         evaluator.scene.plan,
@@ -434,6 +437,8 @@ def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Sa
         evolution.polish_sigma,
         evolution.polish_genes,
         rng,
+        slide=slide,
+        slide_weight=weight,
     )
     before, after = impulse[last.best], polished.impulse[polished.best]
     say(
@@ -471,8 +476,14 @@ def _add_polish(record: dict, polished, scene, threads: int) -> None:
             }  # fmt: skip
             for step in polished.steps
         ],
+        "best": polished.best + 1,
         "population": [
-            {"index": i + 1, "forces_Ns": genome.tolist(), "impulse_bw": float(impulse)}
+            {
+                "index": i + 1,
+                "forces_Ns": genome.tolist(),
+                "impulse_bw": float(impulse),
+                **({} if polished.slide is None else {"foot_slide_m": float(polished.slide[i])}),
+            }
             for i, (genome, impulse) in enumerate(zip(polished.population, polished.impulse, strict=True))
         ],
     }

@@ -142,7 +142,8 @@ class Fitness:
     """Psi and its parts for a batch of n skeletons; every array has shape (n,).
 
     peak_com: highest centre of mass, m. peak_foot_lift: highest lowest-sole-point of
-    either foot, m. impulse_bw: total external impulse / (body weight x 1 s).
+    either foot, m. impulse_bw: total external impulse / (body weight x 1 s). foot_slide:
+    the worse foot's travel on the floor, m (not part of Psi: polish may prefer less).
     """
 
     psi: np.ndarray
@@ -157,6 +158,7 @@ class Fitness:
     final_com: np.ndarray
     peak_foot_lift: np.ndarray
     impulse_bw: np.ndarray
+    foot_slide: np.ndarray
 
     def reason(self, i: int) -> str:
         """Returns a short word on why skeleton i does or does not stand."""
@@ -231,4 +233,5 @@ def score(scene: Scene, goal: Goal | StageGoal, genomes: np.ndarray, outcome: Ou
         final_com=final_com,
         peak_foot_lift=outcome.peak_foot_lift,
         impulse_bw=chi * np.asarray(genomes).sum(axis=1) / weight,
+        foot_slide=outcome.foot_slide,
     )

@@ -38,9 +38,8 @@ import mujoco
 import numpy as np
 
 from skelevo.model import self_collision_pairs
-from skelevo.simulation import Scene
+from skelevo.simulation import ON_FLOOR, Scene
 
-ON_FLOOR = 0.02  # m: a sole corner this close to the floor is on it (issue 13)
 OVERLAP_EVERY = 5  # physics steps between overlap checks (20 ms at the default 4 ms)
 RISEN = 0.05  # fraction of the final CoM height that counts as arrived
 

@@ -99,7 +99,10 @@ def _polished_best(polish: dict | None) -> Member | None:
     """Returns the polished best of result.json's ``polish`` (None without polish)."""
     if not polish:
         return None
-    best = min(polish["population"], key=lambda member: member["impulse_bw"])
+    if "best" in polish:  # 1-based; the member needing least by polish's own ranking
+        best = polish["population"][polish["best"] - 1]
+    else:  # a result.json from before the slide weight: ranked by impulse alone
+        best = min(polish["population"], key=lambda member: member["impulse_bw"])
     return Member(
         number=int(best["index"]),
         forces=np.array(best["forces_Ns"], dtype=float),

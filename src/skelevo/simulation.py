@@ -29,6 +29,7 @@ from skelevo.model import BuiltModel, build_model, seat_under_hips
 from skelevo.skeleton import load_skeleton
 
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+ON_FLOOR = 0.02  # m: a sole corner this close to the floor is on it (issue 13's foot slide)
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
@@ -120,6 +121,7 @@ class Outcome:
     diverged: np.ndarray
     final_state: np.ndarray | None = None
     trajectory: list[np.ndarray] | None = None  # per skeleton (nstep x nstate), if asked
+    foot_slide: np.ndarray | None = None  # the worse foot's travel on the floor, m (realism's foot slide)
 
 
 class Simulator:
@@ -164,6 +166,11 @@ class Simulator:
         steps_done = np.zeros(n, dtype=int)
         final_sensors = np.zeros((n, model.nsensordata))
         trajectory: list[list[np.ndarray]] | None = [[] for _ in range(n)] if keep_trajectory else None
+        # Each foot's travel on the floor (the sole's centre while its lowest corner is on
+        # it in two consecutive steps), carried over from chunk to chunk.
+        slide = np.zeros((n, layout.n_feet))
+        last_centre = np.zeros((n, 1, layout.n_feet, 2))
+        last_down = np.zeros((n, 1, layout.n_feet), dtype=bool)
         active = np.arange(n)
         constant = np.concatenate([scene.standing_ctrl, np.zeros(6 * model.nbody)])[None, None, :]
 
@@ -189,6 +196,10 @@ class Simulator:
             com_z = sensors[:, :, layout.com][:, :, 2]
             soles = sensors[:, :, layout.soles].reshape(len(active), nstep, layout.n_feet, 4, 3)
             foot_lift = soles[..., 2].min(axis=3).max(axis=2)  # (batch x nstep)
+            centre = np.concatenate([last_centre[active], soles[..., :2].mean(axis=3)], axis=1)
+            down = np.concatenate([last_down[active], soles[..., 2].min(axis=3) <= ON_FLOOR], axis=1)
+            # (batch x nstep x feet): the step's horizontal travel of each foot on the floor
+            travel = np.linalg.norm(np.diff(centre, axis=1), axis=3) * (down[:, 1:] & down[:, :-1])
             peak_com[active] = np.maximum(peak_com[active], com_z.max(axis=1))
             peak_lift[active] = np.maximum(peak_lift[active], foot_lift.max(axis=1))
             speed = np.abs(states[:, :, qvel]).max(axis=2)
@@ -207,6 +218,8 @@ class Simulator:
                 if trajectory is not None:
                     trajectory[idx].append(states[row, : stop + 1])
                 final_sensors[idx] = sensors[row, stop]
+                slide[idx] += travel[row, : stop + 1].sum(axis=0)
+                last_centre[idx, 0], last_down[idx, 0] = centre[row, stop + 1], down[row, stop + 1]
                 steps_done[idx] = t0 + stop + 1
                 state[idx] = states[row, stop]
             settled[active] = done_at >= 0
@@ -224,6 +237,7 @@ class Simulator:
             diverged=diverged,
             final_state=state,
             trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
+            foot_slide=slide.max(axis=1),
         )
 
 
