@@ -73,20 +73,12 @@ def test_polish_with_a_slide_weight_ranks_by_impulse_plus_slide_and_keeps_every_
     population, impulse = standing_population
     slide = evaluator(population).foot_slide
     weight = 2.0  # x body weight x 1 s per metre of the worse foot's slide
-    polished = polish(
-        evaluator,
-        evaluator.plan,
-        population,
-        impulse,
-        3,
-        0.3,
-        3,
-        np.random.default_rng(0),
-        slide=slide,
-        slide_weight=weight,
-    )
+    rng = np.random.default_rng(0)
+    weighted, measured = {"foot_slide": weight}, {"foot_slide": slide}
+    polished = polish(evaluator, evaluator.plan, population, impulse, 3, 0.3, 3, rng, None, weighted, measured)
     again = evaluator(polished.population)
     assert again.standing.all()
-    assert np.array_equal(again.foot_slide, polished.slide) and np.array_equal(again.impulse_bw, polished.impulse)
-    need, was = polished.impulse + weight * polished.slide, impulse + weight * slide
+    assert np.array_equal(again.foot_slide, polished.measured["foot_slide"])
+    assert np.array_equal(again.impulse_bw, polished.impulse)
+    need, was = polished.impulse + weight * polished.measured["foot_slide"], impulse + weight * slide
     assert np.all(need <= was) and need[polished.best] == need.min() <= was.min()  # no member's need grew

@@ -95,7 +95,7 @@ def test_the_measure_leaves_out_exactly_the_pairs_self_collision_leaves_out(eval
     assert [tuple(p) for p in measures.excluded_pairs] == names
 
 
-def test_the_simulation_measures_the_worse_feet_slide_as_the_realism_measure_does(evaluator):
+def test_the_simulation_measures_the_worse_feet_slide_and_the_jitter_as_the_realism_measure_does(evaluator):
     genomes = evaluator.plan.sample(np.random.default_rng(4), 3)
     fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, genomes, keep_trajectory=True)
     for k, genome in enumerate(genomes):
@@ -103,3 +103,4 @@ def test_the_simulation_measures_the_worse_feet_slide_as_the_realism_measure_doe
         measured = realism.measure(evaluator.scene, states, genome)
         # the realism measure also counts the step from the start state: within a micrometre here
         assert fitness.foot_slide[k] == pytest.approx(max(measured.foot_slide_m), abs=1e-5)
+        assert fitness.jitter[k] == pytest.approx(measured.jitter_rad_s2, rel=1e-9)

@@ -408,7 +408,9 @@ class EvolutionConfig(_Section):
     when at least the genome's length)."""
     polish_slide_weight: NonNegativeFloat = 0.0
     """x body weight x 1 s per metre: polish ranks by impulse + this x the worse foot's
-    slide on the floor (0: by impulse alone)."""
+    slide on the floor (+ the jitter's term; both 0: by impulse alone)."""
+    polish_jitter_weight: NonNegativeFloat = 0.0
+    """x body weight x 1 s per rad/s²: polish adds this x the motion's jitter to its ranking."""
     optimizer: OptimizerName = "paper"
     """'paper': the operators above (§IV-V). 'cma': CMA-ES (pycma), 'population' genomes
     per iteration. 'random': uniform random search, 'population' genomes per iteration.

@@ -39,6 +39,8 @@ if TYPE_CHECKING:  # heavy (MuJoCo): imported when used
     from skelevo.motion import Motion, RunSimulations
     from skelevo.optimizers import Optimizer
 
+# Polish's weighted measures (skelevo.polish), as result.json names them.
+_POLISHED_MEASURES = {"foot_slide": "foot_slide_m", "jitter": "jitter_rad_s2"}
 BONE_SCREEN = "bone_screen.json"  # what the bone screen chose and spent, in the run directory
 _SECTIONS = ("physics", "poses", "tone", "forces", "fitness", "scene", "evolution")
 
@@ -425,9 +427,9 @@ def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Sa
     evolution = config.evolution
     impulse = last.skeletons["impulse_bw"]
     rng = np.random.default_rng([config.seed, 3])
-    weight = evolution.polish_slide_weight
-    # The members' foot slide is not recorded by the evolution: simulated once more when it counts.
-    slide = evaluator(last.forces).foot_slide if weight > 0 else None
+    weights = {"foot_slide": evolution.polish_slide_weight, "jitter": evolution.polish_jitter_weight}
+    # The members' slide and jitter are not recorded by the evolution: simulated once more when they count.
+    measured = evaluator(last.forces) if any(weights.values()) else None
     polished = polish(
         evaluator,
         evaluator.scene.plan,
@@ -437,8 +439,8 @@ def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Sa
         evolution.polish_sigma,
         evolution.polish_genes,
         rng,
-        slide=slide,
-        slide_weight=weight,
+        weights=weights,
+        measured=None if measured is None else {k: getattr(measured, k) for k in weights},
     )
     before, after = impulse[last.best], polished.impulse[polished.best]
     say(
@@ -482,7 +484,7 @@ def _add_polish(record: dict, polished, scene, threads: int) -> None:
                 "index": i + 1,
                 "forces_Ns": genome.tolist(),
                 "impulse_bw": float(impulse),
-                **({} if polished.slide is None else {"foot_slide_m": float(polished.slide[i])}),
+                **{_POLISHED_MEASURES[k]: float(v[i]) for k, v in polished.measured.items()},
             }
             for i, (genome, impulse) in enumerate(zip(polished.population, polished.impulse, strict=True))
         ],

@@ -143,7 +143,8 @@ class Fitness:
 
     peak_com: highest centre of mass, m. peak_foot_lift: highest lowest-sole-point of
     either foot, m. impulse_bw: total external impulse / (body weight x 1 s). foot_slide:
-    the worse foot's travel on the floor, m (not part of Psi: polish may prefer less).
+    the worse foot's travel on the floor, m; jitter: mean |second difference| of the hinge
+    angles, rad/s² (neither is part of Psi: polish may prefer less of them).
     """
 
     psi: np.ndarray
@@ -159,6 +160,7 @@ class Fitness:
     peak_foot_lift: np.ndarray
     impulse_bw: np.ndarray
     foot_slide: np.ndarray
+    jitter: np.ndarray
 
     def reason(self, i: int) -> str:
         """Returns a short word on why skeleton i does or does not stand."""
@@ -234,4 +236,5 @@ def score(scene: Scene, goal: Goal | StageGoal, genomes: np.ndarray, outcome: Ou
         peak_foot_lift=outcome.peak_foot_lift,
         impulse_bw=chi * np.asarray(genomes).sum(axis=1) / weight,
         foot_slide=outcome.foot_slide,
+        jitter=outcome.jitter,
     )

@@ -13,10 +13,10 @@ near it a clone that moves every gene at once almost always falls. A clone repla
 member needing most help only if it still stands and needs less external impulse than
 that member, so every skeleton keeps standing and no member's need grows. A genome's
 external impulse is known without simulating it (chi x the sum of its impulses / body
-weight); whether it stands is simulated. With ``evolution.polish_slide_weight`` w > 0
-the need is impulse + w x foot slide (the worse foot's travel on the floor, m, as the
-simulation measures it): a clone that needs a little more impulse but skates less can
-then win.
+weight); whether it stands is simulated. With ``evolution.polish_slide_weight`` or
+``polish_jitter_weight`` > 0 the need is the impulse plus each weight times the worse
+foot's slide on the floor (m) or the jitter (rad/s²), as the simulation measures them:
+a clone that needs a little more impulse but skates or shakes less can then win.
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ class PolishResult:
 
     population: np.ndarray
     impulse: np.ndarray  # (population,) after the last iteration
-    best: int  # 0-based: the member needing least (impulse, or impulse + w x slide)
+    best: int  # 0-based: the member needing least (impulse, plus the weighted measures)
     steps: list[PolishStep] = field(default_factory=list)
-    slide: np.ndarray | None = None  # (population,) m, the worse foot's slide, when it counted
+    measured: dict[str, np.ndarray] = field(default_factory=dict)  # the weighted measures, (population,) each
 
     @property
     def evaluations(self) -> int:
@@ -67,8 +67,8 @@ def polish(
     genes: int,
     rng: np.random.Generator,
     on_step: Callable[[PolishStep], None] | None = None,
-    slide: np.ndarray | None = None,
-    slide_weight: float = 0.0,
+    weights: dict[str, float] | None = None,
+    measured: dict[str, np.ndarray] | None = None,
 ) -> PolishResult:
     """Returns the population after ``iterations`` polish iterations.
 
@@ -77,21 +77,20 @@ def polish(
     genes: how many genes each clone's mutation moves (all of them when >= n_genes).
     Each iteration evaluates eta - 1 clones one after another: a mutated clone of the
     member needing least replaces the member needing most where the clone stands and
-    needs less than that member. The need is the impulse, or with slide_weight w > 0
-    (x body weight x 1 s per metre) impulse + w x slide, slide (eta,) the members' worse
-    foot's slide, m.
+    needs less than that member. The need is the impulse, plus for each measure of
+    ``weights`` ({Fitness field: weight}: "foot_slide" x body weight x 1 s per metre,
+    "jitter" per rad/s²) its weight times the member's value; measured holds those values
+    of the members given, (eta,) each.
     """
     population, impulse = population.copy(), np.asarray(impulse, dtype=float).copy()
-    weighted = slide_weight > 0
-    if weighted and slide is None:
-        raise ValueError("a slide weight needs the members' slide")  # a caller's mistake
-    slide = np.asarray(slide, dtype=float).copy() if weighted else None
+    weights = {k: w for k, w in (weights or {}).items() if w > 0}
+    values = {k: np.asarray((measured or {})[k], dtype=float).copy() for k in weights}  # KeyError: a caller's mistake
 
     def need() -> np.ndarray:
-        return impulse + slide_weight * slide if weighted else impulse
+        return impulse + sum(w * values[k] for k, w in weights.items()) if weights else impulse
 
     width = plan.beta - plan.alpha
-    result = PolishResult(population, impulse, int(operators.rank(need())[0]), slide=slide)
+    result = PolishResult(population, impulse, int(operators.rank(need())[0]), measured=values)
     for iteration in range(1, iterations + 1):
         replaced = set()
         for _ in range(len(population) - 1):  # one clone at a time: each of the best so far
@@ -100,20 +99,17 @@ def polish(
             best, worst = int(order[0]), int(order[-1])
             clone = operators.clip(mutate_some(rng, population[best], 1, sigma * width, genes), plan.alpha, plan.beta)
             fitness = evaluate(clone)
-            clone_need = (
-                fitness.impulse_bw[0] + slide_weight * fitness.foot_slide[0] if weighted else fitness.impulse_bw[0]
-            )
+            clone_need = fitness.impulse_bw[0] + sum(w * getattr(fitness, k)[0] for k, w in weights.items())
             if fitness.standing[0] and clone_need < needs[worst]:
                 population[worst], impulse[worst] = clone[0], fitness.impulse_bw[0]
-                if weighted:
-                    slide[worst] = fitness.foot_slide[0]
+                for k in weights:
+                    values[k][worst] = getattr(fitness, k)[0]
                 replaced.add(worst)
         step = PolishStep(iteration, len(population) - 1, tuple(sorted(replaced)), impulse.copy())
         result.steps.append(step)
         if on_step is not None:
             on_step(step)
     result.population, result.impulse, result.best = population, impulse, int(operators.rank(need())[0])
-    result.slide = slide
     return result
 
 

@@ -122,6 +122,7 @@ class Outcome:
     final_state: np.ndarray | None = None
     trajectory: list[np.ndarray] | None = None  # per skeleton (nstep x nstate), if asked
     foot_slide: np.ndarray | None = None  # the worse foot's travel on the floor, m (realism's foot slide)
+    jitter: np.ndarray | None = None  # mean |second difference| of the hinge angles, rad/s² (realism's)
 
 
 class Simulator:
@@ -171,6 +172,11 @@ class Simulator:
         slide = np.zeros((n, layout.n_feet))
         last_centre = np.zeros((n, 1, layout.n_feet, 2))
         last_down = np.zeros((n, 1, layout.n_feet), dtype=bool)
+        # Jitter (realism's): the |second difference| of the hinge angles, summed with its
+        # count; the last two rows carried over (at first only the start state).
+        hinges = 1 + np.concatenate(list(scene.built.hinge_qpos.values()))  # state columns
+        shaken, terms = np.zeros(n), np.zeros(n, dtype=int)
+        recent = [scene.seated_state[None, hinges]] * n
         active = np.arange(n)
         constant = np.concatenate([scene.standing_ctrl, np.zeros(6 * model.nbody)])[None, None, :]
 
@@ -219,6 +225,9 @@ class Simulator:
                     trajectory[idx].append(states[row, : stop + 1])
                 final_sensors[idx] = sensors[row, stop]
                 slide[idx] += travel[row, : stop + 1].sum(axis=0)
+                angles = np.vstack([recent[idx], states[row, : stop + 1][:, hinges]])
+                second = np.abs(np.diff(angles, n=2, axis=0))
+                shaken[idx], terms[idx], recent[idx] = shaken[idx] + second.sum(), terms[idx] + second.size, angles[-2:]
                 last_centre[idx, 0], last_down[idx, 0] = centre[row, stop + 1], down[row, stop + 1]
                 steps_done[idx] = t0 + stop + 1
                 state[idx] = states[row, stop]
@@ -238,6 +247,7 @@ class Simulator:
             final_state=state,
             trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
             foot_slide=slide.max(axis=1),
+            jitter=shaken / np.maximum(terms, 1) / h**2,
         )
 
 
