@@ -160,3 +160,14 @@ def test_the_motions_the_evolution_keeps_are_those_a_fresh_simulation_of_the_run
         assert np.array_equal(kept.qpos[j], fresh.qpos[j])  # to the bit: batch and order do not matter
     assert np.array_equal(kept.settled, fresh.settled) and np.array_equal(kept.psi, fresh.psi)
     assert np.array_equal(kept.motion_of, fresh.motion_of)
+
+
+def test_the_report_shows_how_the_best_moves_as_result_json_measured_it_beside_people(library_run):
+    run, _ = library_run
+    page = (run.directory / "report.html").read_text()
+    measured = run.record.document["best"]["realism"]
+    section = page[page.index("<h2>How the best moves</h2>") : page.index("<h2>Fitness</h2>")]
+    assert f"<td>{measured['impulse_bw']:.3g} × body weight × 1 s</td>" in section
+    assert f"<td>{measured['rise_duration_s']:.3g} s</td>" in section
+    assert ", ".join(f"{v:.3g}" for v in measured["foot_slide_m"]) in section
+    assert "Bohannon and Lusardi 2004" in section and "0: planted feet" in section

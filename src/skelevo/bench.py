@@ -40,6 +40,7 @@ from skelevo.config import Config
 from skelevo.evaluator import Evaluator, evaluate
 from skelevo.experiment import evolve
 from skelevo.optimizers import PER_SKELETON
+from skelevo.realism import HUMAN_FIGURES
 from skelevo.results import skeleton_record, wilson_interval
 
 # What the paper reports (§V-VI) for its experiment, UE4/PhysX, 10 skeletons.
@@ -288,19 +289,6 @@ def bodies_markdown(task: str, rows: list[dict]) -> str:
 
 # --- realism -------------------------------------------------------------------------
 
-# Human figures to hold the measures against (../shared/reference/human-motion-norms.md).
-HUMAN = {
-    "rise_duration_s": "chair 1.6-1.8 s (Greve et al. 2013; Hayamizu et al. 2025); "
-    "floor 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
-    "getup_duration_s": "floor to stand 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
-    "getup_still_s": "0: people rise without resting between postures",
-    "foot_slide_m": "0: planted feet (foot skate is the artefact animators reject first)",
-    "deepest_overlap_m": "0: a body does not pass through itself",
-    "peak_trunk_flexion_deg": "chair: 34-37 (Greve et al. 2013)",
-    "peak_hip_flexion_deg": "chair: 95.5 +/- 10 at seat-off (Hayamizu et al. 2025)",
-    "peak_knee_flexion_deg": "chair: 88 seated (Hayamizu et al. 2025)",
-    "impulse_bw": "0: no helper lifts a person",
-}
 
 
 def realism_one(config: Config, seed: int, threads: int) -> dict:
@@ -376,7 +364,7 @@ def realism(config: Config, seeds: list[int], threads: int, progress: Callable[[
         "successes": sum(r["success"] for r in runs),
         "best_standing": len(standing),
         "summary": summary,
-        "human": HUMAN,
+        "human": HUMAN_FIGURES,
         "per_run": runs,
     }
 

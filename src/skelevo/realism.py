@@ -43,6 +43,20 @@ from skelevo.simulation import ON_FLOOR, Scene
 OVERLAP_EVERY = 5  # physics steps between overlap checks (20 ms at the default 4 ms)
 RISEN = 0.05  # fraction of the final CoM height that counts as arrived
 
+# Human figures to hold the measures against (../shared/reference/human-motion-norms.md).
+HUMAN_FIGURES = {
+    "rise_duration_s": "chair 1.6-1.8 s (Greve et al. 2013; Hayamizu et al. 2025); "
+    "floor 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
+    "getup_duration_s": "floor to stand 4.1 +/- 1.1 s (Bohannon and Lusardi 2004)",
+    "getup_still_s": "0: people rise without resting between postures",
+    "foot_slide_m": "0: planted feet (foot skate is the artefact animators reject first)",
+    "deepest_overlap_m": "0: a body does not pass through itself",
+    "peak_trunk_flexion_deg": "chair: 34-37 (Greve et al. 2013)",
+    "peak_hip_flexion_deg": "chair: 95.5 +/- 10 at seat-off (Hayamizu et al. 2025)",
+    "peak_knee_flexion_deg": "chair: 88 seated (Hayamizu et al. 2025)",
+    "impulse_bw": "0: no helper lifts a person",
+}
+
 
 @dataclass(frozen=True)
 class Realism:

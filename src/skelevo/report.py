@@ -4,8 +4,9 @@
 no display needed). ``report.html``: the iteration table (the paper's Table II, with best
 Psi and standing), the plot and the film strip embedded as data URIs, the video as
 ``<video src="run.mp4">`` beside it (the page says so when there is none), the
-interactive 3D view of the glb exports (``view3d``, inlined), links to the exports that
-exist, and the config used. It loads nothing from the network, so it works
+interactive 3D view of the glb exports (``view3d``, inlined), how the best moves
+against people (the realism measures of result.json's best, and of a staged run's whole
+get-up), links to the exports that exist, and the config used. It loads nothing from the network, so it works
 offline and from any copy of the run directory.
 """
 
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from skelevo.motion import RunSimulations
+from skelevo.realism import HUMAN_FIGURES
 from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 from skelevo.view3d import view_html
@@ -82,6 +84,56 @@ def _data_uri(path: Path) -> str:
 
 def _numbers(indices: tuple[int, ...]) -> str:
     return ", ".join(str(i + 1) for i in indices) or "–"  # as the paper numbers skeletons, from 1
+
+
+# The measures the page shows (skelevo.realism), with how it says each.
+MEASURES = (
+    ("foot_slide_m", "foot slide, each foot", "m"),
+    ("steps", "steps", ""),
+    ("deepest_overlap_m", "deepest overlap between bones", "m"),
+    ("rise_duration_s", "rise duration", "s"),
+    ("peak_hip_flexion_deg", "peak hip flexion", "°"),
+    ("peak_knee_flexion_deg", "peak knee flexion", "°"),
+    ("peak_trunk_flexion_deg", "peak trunk flexion", "°"),
+    ("jitter_rad_s2", "jitter", "rad/s²"),
+    ("tone_work_J_per_kg", "the joints' work", "J/kg"),
+    ("impulse_bw", "help: external impulse", "× body weight × 1 s"),
+)
+GETUP = (
+    ("duration_s", "getup_duration_s", "the whole get-up, every stage", "s"),
+    ("still_s", "getup_still_s", "of it at rest between stages", "s"),
+)
+
+
+def realism_html(best: dict) -> str:
+    """Returns the table of how result.json's best moves (its ``realism``, and a staged
+    run's ``getup``) beside people's figures; a line when the run measured none."""
+    measured = best.get("realism")
+    if not measured:
+        return "<p class=missing>No realism measures in result.json (the best diverged, or an older run).</p>"
+    e = html.escape
+
+    def shown(value) -> str:
+        if value is None:
+            return "never"
+        if isinstance(value, list):
+            return ", ".join(f"{v:.3g}" for v in value)
+        return f"{value:.3g}"
+
+    rows = [(label, shown(measured.get(key)), unit, HUMAN_FIGURES.get(key, "")) for key, label, unit in MEASURES]
+    getup = best.get("getup")
+    if getup:
+        rows += [(label, shown(getup[key]), unit, HUMAN_FIGURES.get(human, "")) for key, human, label, unit in GETUP]
+    body = "\n".join(
+        f"<tr><td>{e(label)}</td><td>{e(value)} {e(unit)}</td><td>{e(people)}</td></tr>"
+        for label, value, unit, people in rows
+    )
+    scope = "the last stage's rise, and the whole get-up" if getup else "its rise"
+    return (
+        f"<p>The best skeleton's motion ({scope}; docs/method.md, \"Realism measures\"), beside people.</p>"
+        f"<table><thead><tr><th>measure</th><th>the best</th><th>people</th></tr></thead><tbody>\n{body}\n"
+        "</tbody></table>"
+    )
 
 
 def _psi(value: float) -> str:
@@ -184,6 +236,8 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 </tbody>
 </table>
 <p>Skeletons are numbered 1 to {population}, left to right.</p>
+<h2>How the best moves</h2>
+{realism_html(result.document["best"])}
 <h2>Fitness</h2>
 {figure("fitness.png", "best and median fitness per iteration, and how many stand", plot_caption)}
 <h2>3D view</h2>
