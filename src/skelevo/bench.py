@@ -290,7 +290,6 @@ def bodies_markdown(task: str, rows: list[dict]) -> str:
 # --- realism -------------------------------------------------------------------------
 
 
-
 def realism_one(config: Config, seed: int, threads: int) -> dict:
     """Returns one run's outcome and the realism measures of its best motion (the best
     member of its last iteration), as ``skelevo run`` records them in best.realism."""

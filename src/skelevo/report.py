@@ -130,7 +130,7 @@ def realism_html(best: dict) -> str:
     )
     scope = "the last stage's rise, and the whole get-up" if getup else "its rise"
     return (
-        f"<p>The best skeleton's motion ({scope}; docs/method.md, \"Realism measures\"), beside people.</p>"
+        f'<p>The best skeleton\'s motion ({scope}; docs/method.md, "Realism measures"), beside people.</p>'
         f"<table><thead><tr><th>measure</th><th>the best</th><th>people</th></tr></thead><tbody>\n{body}\n"
         "</tbody></table>"
     )
