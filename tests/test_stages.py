@@ -20,12 +20,14 @@ from skelevo.cli import main
 from skelevo.config import PARTS, PoseConfig, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evolution import evolve
 from skelevo.model import pose_qpos
 from skelevo.motion import open_run
+from skelevo.optimizers import make_optimizer
 from skelevo.parts import resolve_parts
 from skelevo.simulation import make_scene
 from skelevo.skeleton import load_skeleton, skeleton_text
-from skelevo.stages import checkpoint_name, settled_end, stage_index, stage_key_pose
+from skelevo.stages import checkpoint_name, next_start, settled_end, stage_index, stage_key_pose
 
 QUICK_SUPINE = """\
 task = "supine"
@@ -164,6 +166,35 @@ def test_prones_stand_has_the_default_boxes_mirrored_front_to_back_as_its_body_f
         other = load_config(task=task)
         last = stage_config(other, len(other.stages) - 1).fitness if other.stages else other.fitness
         assert (last.feet_box, last.hips_box, last.head_box) == (default.feet_box, default.hips_box, default.head_box)
+
+
+def test_floor_sits_stand_pushes_the_arms_from_1_5_newton_seconds_and_stands_seed_22_from_its_crouch():
+    """From floor-sit's found crouch the pushes that do not throw mostly leave the body
+    sitting back; with the arms' impulses from 1.5 N·s (0.5 before) seed 22, whose stand
+    failed at 40 iterations before (0 of 317 genomes standing), stands every skeleton: the paper's rule, plausibility
+    included (Psi 0 allows no throw and no hop)."""
+    config = load_config(task="floor-sit").model_copy(update={"seed": 22})
+    k = stage_index(config, "stand")
+    crouch_config = stage_config(config, k - 1)
+    with Evaluator(crouch_config, threads=1) as crouch:
+        optimizer = make_optimizer(crouch.plan, crouch_config.evolution, np.random.default_rng([22, k - 1]))
+        crouched = evolve(crouch, optimizer)
+        assert crouched.success
+        start = next_start(crouch, crouched)
+    stand_config = stage_config(config, k)
+    with Evaluator(stand_config, threads=1, start=start) as stand:
+        plan = stand.plan
+        skeleton = load_skeleton(config.skeleton)
+        scale = skeleton.mass / stand_config.forces.reference_mass  # the intervals are per 73 kg
+        for bone, alpha, beta in zip(plan.bones, plan.alpha, plan.beta, strict=True):
+            expected = (0.0, 5.0) if skeleton.bones[bone - 1].name.startswith("Spine") else (1.5, 3.75)
+            assert (alpha, beta) == pytest.approx((expected[0] * scale, expected[1] * scale)), bone
+        optimizer = make_optimizer(plan, stand_config.evolution, np.random.default_rng([22, k]))
+        stood = evolve(stand, optimizer)
+    assert stood.success and stood.iterations <= stand_config.evolution.max_iterations
+    last = stood.history[-1]
+    assert last.standing.all() and (last.fitness == 0).all()
+    assert (last.skeletons["peak_foot_lift"] <= stand_config.fitness.max_foot_lift).all()  # no hop
 
 
 def test_a_stage_after_a_found_key_pose_starts_with_the_tone_holding_the_found_angles():
