@@ -310,7 +310,7 @@ def test_the_whole_get_up_is_timed_from_the_first_drive_and_holds_each_stages_re
 
 
 def test_a_staged_run_that_stands_records_its_whole_get_up_beside_its_last_stages_rise(tmp_path):
-    config = skelevo.load_config(task="floor-sit", seed=1, threads=1)  # crouch in 4 iterations, stand in 7
+    config = skelevo.load_config(task="floor-sit", seed=1, threads=1)  # crouch in 5 iterations, stand in 7
     run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
     best = run.record.document["best"]
     assert run.record.success and set(best["getup"]) == {"duration_s", "still_s", "stages_s"}
