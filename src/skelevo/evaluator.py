@@ -43,6 +43,12 @@ class KeptMotion:
     psi: float
     standing: bool
 
+    @classmethod
+    def of(cls, fitness: Fitness, outcome: Outcome, k: int, nq: int) -> KeptMotion:
+        """Returns genome k's motion from an evaluation with its trajectory (of each state, only qpos)."""
+        qpos = outcome.trajectory[k][:, 1 : 1 + nq].copy()
+        return cls(qpos, bool(outcome.settled[k]), float(fitness.psi[k]), bool(fitness.standing[k]))
+
 
 def merge(parts: list[Fitness]) -> Fitness:
     """Returns the fitness of consecutive batches as one, in the order of ``parts``."""
@@ -109,14 +115,8 @@ class Evaluator:
         """Returns the fitness of each genome (n x n_active impulses, N·s)."""
         fitness, outcome = evaluate(self.simulator, self.goal, genomes, keep_trajectory=self._keeping)
         if self._keeping:
-            nq = self.scene.model.nq
             for k, genome in enumerate(np.atleast_2d(np.asarray(genomes, dtype=float))):
-                self.motions[genome.tobytes()] = KeptMotion(
-                    outcome.trajectory[k][:, 1 : 1 + nq].copy(),
-                    bool(outcome.settled[k]),
-                    float(fitness.psi[k]),
-                    bool(fitness.standing[k]),
-                )
+                self.motions[genome.tobytes()] = KeptMotion.of(fitness, outcome, k, self.scene.model.nq)
         return fitness
 
     def close(self) -> None:

@@ -279,13 +279,8 @@ def simulate_run(
             chunk = missing[start : start + batch]
             forces = np.array([genomes[j] for j in chunk])
             fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
-            for k, j in enumerate(chunk):  # of each trajectory's state, only qpos is needed
-                motions[j] = KeptMotion(
-                    outcome.trajectory[k][:, 1 : 1 + nq].copy(),
-                    bool(outcome.settled[k]),
-                    float(fitness.psi[k]),
-                    bool(fitness.standing[k]),
-                )
+            for k, j in enumerate(chunk):
+                motions[j] = KeptMotion.of(fitness, outcome, k, nq)
         if any(motions[j].psi != recorded[j] for j in range(len(genomes))):
             raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
         qpos = [motions[j].qpos for j in range(len(genomes))]
