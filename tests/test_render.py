@@ -140,7 +140,7 @@ def test_the_report_opens_in_chromium_without_errors_and_plays_the_video(run_dir
             })"""
         )
         images = page.evaluate("[...document.images].map(i => i.complete && i.naturalWidth > 0)")
-        table_rows = page.evaluate("document.querySelectorAll('tbody tr').length")
+        table_rows = page.evaluate("document.querySelectorAll('table.iterations tbody tr').length")
         errors = page.errors
     frames = read_mp4((run_dir / "run.mp4").read_bytes()).samples
     assert video["error"] is None and video["ready"] >= 2  # its first frame is decoded and shown

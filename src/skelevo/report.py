@@ -131,8 +131,8 @@ def realism_html(best: dict) -> str:
     scope = "the last stage's rise, and the whole get-up" if getup else "its rise"
     return (
         f'<p>The best skeleton\'s motion ({scope}; docs/method.md, "Realism measures"), beside people.</p>'
-        f"<table><thead><tr><th>measure</th><th>the best</th><th>people</th></tr></thead><tbody>\n{body}\n"
-        "</tbody></table>"
+        "<table class=realism><thead><tr><th>measure</th><th>the best</th><th>people</th></tr></thead>"
+        f"<tbody>\n{body}\n</tbody></table>"
     )
 
 
@@ -228,7 +228,7 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 <h1>skelevo run {e(run_dir.name)}</h1>
 <p><strong>{e(verdict)}</strong>; {e("; ".join(facts))}.</p>
 <h2>Iterations (Table II)</h2>
-<table>
+<table class=iterations>
 <thead><tr><th>iteration</th><th>best</th><th>cloned + mutated</th><th>elite</th><th>best Ψ (m)</th>
 <th>standing</th></tr></thead>
 <tbody>
