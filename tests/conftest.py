@@ -41,6 +41,17 @@ def evaluator(config):
 
 
 @pytest.fixture(scope="session")
+def measuring_evaluator():
+    """The default experiment with a polish that weighs foot slide and jitter, so that its
+    simulation measures them for every skeleton."""
+    import skelevo
+
+    weighed = skelevo.load_config(polish=1, polish_slide_weight=1.0, polish_jitter_weight=1.0)
+    with Evaluator(weighed, threads=2) as ev:
+        yield ev
+
+
+@pytest.fixture(scope="session")
 def ray_cluster():
     """One private Ray cluster for the whole session: 2 CPUs, loopback only, no dashboard.
 

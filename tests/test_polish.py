@@ -68,8 +68,9 @@ def test_a_polish_clone_moves_only_the_genes_it_was_asked_to():
 
 
 def test_polish_with_a_slide_weight_ranks_by_impulse_plus_slide_and_keeps_every_skeleton_standing(
-    evaluator, standing_population
+    measuring_evaluator, standing_population
 ):
+    evaluator = measuring_evaluator  # the same physics as the population's, its slide measured
     population, impulse = standing_population
     slide = evaluator(population).foot_slide
     weight = 2.0  # x body weight x 1 s per metre of the worse foot's slide

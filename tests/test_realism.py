@@ -95,7 +95,10 @@ def test_the_measure_leaves_out_exactly_the_pairs_self_collision_leaves_out(eval
     assert [tuple(p) for p in measures.excluded_pairs] == names
 
 
-def test_the_simulation_measures_the_worse_feet_slide_and_the_jitter_as_the_realism_measure_does(evaluator):
+def test_the_simulation_measures_the_worse_feet_slide_and_the_jitter_as_the_realism_measure_does(
+    measuring_evaluator,
+):
+    evaluator = measuring_evaluator
     genomes = evaluator.plan.sample(np.random.default_rng(4), 3)
     fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, genomes, keep_trajectory=True)
     for k, genome in enumerate(genomes):

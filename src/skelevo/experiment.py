@@ -305,7 +305,7 @@ def run(
 
     # The exports, the video and the report's 3D view (its population glbs) share one
     # simulation of the run: the motions the evolution kept, and any it did not.
-    simulations = RunSimulations(directory, config.threads, kept=None if config.stages else kept)
+    simulations = RunSimulations(directory, config.threads, kept=kept)
     if export:
         _export_best(directory, warning, simulations)
     say(f"{_verdict(done)}; wrote {directory / 'result.json'}")
@@ -355,7 +355,8 @@ def _evolve_in(
     with rundir.interrupts_as_keyboard_interrupt(), open_evaluator(config, source, backend, **options) as evaluator:
         scene = evaluator.scene  # bad bones or poses fail above, before any file
         described = evaluator.describe()
-        if isinstance(evaluator, Evaluator):
+        keeping = isinstance(evaluator, Evaluator)  # Ray's evaluators keep no motions
+        if keeping:
             evaluator.keep_motions()
         optimizer = make_optimizer(evaluator, config)
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
@@ -385,7 +386,7 @@ def _evolve_in(
                 say(f"resuming after iteration {so_far.iterations} ({out / CHECKPOINT})")
                 tell(so_far.history)
             result = evolve(evaluator, config, optimizer, so_far, on_step)
-            if isinstance(evaluator, Evaluator):
+            if keeping:
                 evaluator.keep_motions(False)  # the polish's genomes are no member of the iterations
             polished = _polish(evaluator, config, result, say) if config.evolution.polish and result.success else None
         except KeyboardInterrupt:
@@ -413,7 +414,7 @@ def _evolve_in(
         _add_polish(record, polished, scene, config.threads)
     _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
-    return evaluator.motions if isinstance(evaluator, Evaluator) else None
+    return evaluator.motions if keeping else None
 
 
 def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Say):

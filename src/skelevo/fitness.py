@@ -144,7 +144,8 @@ class Fitness:
     peak_com: highest centre of mass, m. peak_foot_lift: highest lowest-sole-point of
     either foot, m. impulse_bw: total external impulse / (body weight x 1 s). foot_slide:
     the worse foot's travel on the floor, m; jitter: mean |second difference| of the hinge
-    angles, rad/s² (neither is part of Psi: polish may prefer less of them).
+    angles, rad/s² (neither is part of Psi: polish may prefer less of them; NaN unless the
+    config's polish weighs them).
     """
 
     psi: np.ndarray

@@ -281,21 +281,18 @@ def simulate_run(
             fitness, outcome = evaluate(evaluator.simulator, evaluator.goal, forces, keep_trajectory=True)
             for k, j in enumerate(chunk):
                 motions[j] = KeptMotion.of(fitness, outcome, k, nq)
-        if any(motions[j].psi != recorded[j] for j in range(len(genomes))):
+        ordered = [motions[j] for j in range(len(genomes))]
+        if any(m.psi != psi for m, psi in zip(ordered, recorded, strict=True)):
             raise ConfigError(f"{run_dir}: replayed fitness differs from result.json (another MuJoCo or machine?)")
-        qpos = [motions[j].qpos for j in range(len(genomes))]
-        settled = [motions[j].settled for j in range(len(genomes))]
-        psi = [motions[j].psi for j in range(len(genomes))]
-        standing = [motions[j].standing for j in range(len(genomes))]
     return SimulatedRun(
         history,
         scene,
         evaluator.goal,
         np.array(genomes),
-        qpos,
-        np.array(settled, dtype=bool),
-        np.array(psi),
-        np.array(standing, dtype=bool),
+        [m.qpos for m in ordered],
+        np.array([m.settled for m in ordered], dtype=bool),
+        np.array([m.psi for m in ordered]),
+        np.array([m.standing for m in ordered], dtype=bool),
         np.array(motion_of),
     )
 

@@ -121,6 +121,7 @@ class Outcome:
     diverged: np.ndarray
     final_state: np.ndarray | None = None
     trajectory: list[np.ndarray] | None = None  # per skeleton (nstep x nstate), if asked
+    # Measured when the config's polish weighs them (Simulator.measures_motion), else NaN:
     foot_slide: np.ndarray | None = None  # the worse foot's travel on the floor, m (realism's foot slide)
     jitter: np.ndarray | None = None  # mean |second difference| of the hinge angles, rad/s² (realism's)
 
@@ -134,6 +135,12 @@ class Simulator:
         self._datas = [mujoco.MjData(scene.model) for _ in range(self.threads)]
         self._pool = mujoco.rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
         self.steps_simulated = 0
+        # Foot slide and jitter per skeleton cost a little on every chunk: measured only
+        # when the config's polish weighs them (else NaN, "not measured").
+        evolution = scene.config.evolution
+        self.measures_motion = evolution.polish > 0 and (
+            evolution.polish_slide_weight > 0 or evolution.polish_jitter_weight > 0
+        )
 
     def close(self) -> None:
         self._pool.close()
@@ -202,10 +209,11 @@ class Simulator:
             com_z = sensors[:, :, layout.com][:, :, 2]
             soles = sensors[:, :, layout.soles].reshape(len(active), nstep, layout.n_feet, 4, 3)
             foot_lift = soles[..., 2].min(axis=3).max(axis=2)  # (batch x nstep)
-            centre = np.concatenate([last_centre[active], soles[..., :2].mean(axis=3)], axis=1)
-            down = np.concatenate([last_down[active], soles[..., 2].min(axis=3) <= ON_FLOOR], axis=1)
-            # (batch x nstep x feet): the step's horizontal travel of each foot on the floor
-            travel = np.linalg.norm(np.diff(centre, axis=1), axis=3) * (down[:, 1:] & down[:, :-1])
+            if self.measures_motion:
+                centre = np.concatenate([last_centre[active], soles[..., :2].mean(axis=3)], axis=1)
+                down = np.concatenate([last_down[active], soles[..., 2].min(axis=3) <= ON_FLOOR], axis=1)
+                # (batch x nstep x feet): the step's horizontal travel of each foot on the floor
+                travel = np.linalg.norm(np.diff(centre, axis=1), axis=3) * (down[:, 1:] & down[:, :-1])
             peak_com[active] = np.maximum(peak_com[active], com_z.max(axis=1))
             peak_lift[active] = np.maximum(peak_lift[active], foot_lift.max(axis=1))
             speed = np.abs(states[:, :, qvel]).max(axis=2)
@@ -224,11 +232,14 @@ class Simulator:
                 if trajectory is not None:
                     trajectory[idx].append(states[row, : stop + 1])
                 final_sensors[idx] = sensors[row, stop]
-                slide[idx] += travel[row, : stop + 1].sum(axis=0)
-                angles = np.vstack([recent[idx], states[row, : stop + 1][:, hinges]])
-                second = np.abs(np.diff(angles, n=2, axis=0))
-                shaken[idx], terms[idx], recent[idx] = shaken[idx] + second.sum(), terms[idx] + second.size, angles[-2:]
-                last_centre[idx, 0], last_down[idx, 0] = centre[row, stop + 1], down[row, stop + 1]
+                if self.measures_motion:
+                    slide[idx] += travel[row, : stop + 1].sum(axis=0)
+                    last_centre[idx, 0], last_down[idx, 0] = centre[row, stop + 1], down[row, stop + 1]
+                    angles = np.vstack([recent[idx], states[row, : stop + 1][:, hinges]])
+                    second = np.abs(np.diff(angles, n=2, axis=0))
+                    shaken[idx] += second.sum()
+                    terms[idx] += second.size
+                    recent[idx] = angles[-2:]
                 steps_done[idx] = t0 + stop + 1
                 state[idx] = states[row, stop]
             settled[active] = done_at >= 0
@@ -246,8 +257,8 @@ class Simulator:
             diverged=diverged,
             final_state=state,
             trajectory=[np.concatenate(t) for t in trajectory] if trajectory is not None else None,
-            foot_slide=slide.max(axis=1),
-            jitter=shaken / np.maximum(terms, 1) / h**2,
+            foot_slide=slide.max(axis=1) if self.measures_motion else np.full(n, np.nan),
+            jitter=shaken / np.maximum(terms, 1) / h**2 if self.measures_motion else np.full(n, np.nan),
         )
 
 
