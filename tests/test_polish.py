@@ -50,13 +50,6 @@ def test_a_polished_run_records_what_changed_and_exports_the_polished_best(tmp_p
     assert second["polish"] == polished and second["best"] == result["best"]
 
 
-def test_polish_of_a_staged_task_is_refused_in_one_line(tmp_path, capsys):
-    assert main(["run", "--task", "supine", "--polish", "2", "--out", str(tmp_path / "run")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--polish" in err[0]
-    assert not (tmp_path / "run").exists()
-
-
 def test_a_polish_clone_moves_only_the_genes_it_was_asked_to():
     parent = np.linspace(1.0, 2.0, 11)
     clones = mutate_some(np.random.default_rng(0), parent, 50, np.full(11, 0.5), 3)

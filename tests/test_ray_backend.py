@@ -165,3 +165,15 @@ def test_an_address_where_no_cluster_listens_is_refused_at_once():
         _check_reachable("127.0.0.1:1")
     with pytest.raises(BackendError, match="expected auto or HOST:PORT"):
         _check_reachable("nowhere")
+
+
+def test_a_staged_run_on_the_cluster_gives_the_in_process_result(ray_cluster, tmp_path):
+    """Every stage's evaluations on the workers (each built from the stage's chained start)."""
+    import skelevo
+
+    config = skelevo.load_config(task="supine", seed=0, threads=1, population=6, max_iterations=4)
+    on_ray = skelevo.run(config, out=tmp_path / "ray", backend="ray", workers=2, render=False, export=False)
+    local = skelevo.run(config, out=tmp_path / "local", render=False, export=False)
+    assert len(on_ray.record.stages) >= 2  # the sit passed: the crouch ran from the sit's end
+    assert _result_without_timings(on_ray.directory) == _result_without_timings(local.directory)
+    assert json.loads((on_ray.directory / "result.json").read_text())["machine"]["backend"] == "ray"

@@ -309,19 +309,54 @@ def test_the_whole_get_up_is_timed_from_the_first_drive_and_holds_each_stages_re
     assert sit_alone.duration_s < getup.duration_s  # the crouch goes on from where the sit rested
 
 
-def test_a_staged_run_that_stands_records_its_whole_get_up_beside_its_last_stages_rise(tmp_path):
-    config = skelevo.load_config(task="floor-sit", seed=1, threads=1)  # crouch in 5 iterations, stand in 7
+def test_a_staged_run_that_stands_records_its_whole_get_up_and_polishes_its_last_stage(tmp_path):
+    from skelevo.motion import replay_pairs, staged_motion
+
+    config = skelevo.load_config(task="floor-sit", seed=1, threads=1, polish=2)  # crouch in 5 iterations, stand in 7
     run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
     best = run.record.document["best"]
     assert run.record.success and set(best["getup"]) == {"duration_s", "still_s", "stages_s"}
     assert best["getup"]["stages_s"][-1] >= best["realism"]["rise_duration_s"] - 0.05  # the stand is the last part
     assert best["getup"]["duration_s"] > best["realism"]["rise_duration_s"] + config.stages[0].hold_time
+    # The polish ran among the stand's population: its best needs less help and still stands
+    # from the stand's own start, and it is the stand the whole motion (the exports) ends in.
+    polished = run.record.polished
+    assert best["polished"] and polished.total_impulse < run.record.stages[1].best.total_impulse
+    assert np.array_equal(run.record.member(stage=1).forces, polished.forces)
+    assert not np.array_equal(run.record.stages[1].best.forces, polished.forces)  # the stand's evolved best
+    [again] = replay_pairs(run.directory, [(None, None)]).motions
+    assert again.standing and np.array_equal(again.forces, polished.forces)
+    motion, _ = staged_motion(run.directory)
+    assert np.array_equal(motion.forces[-polished.forces.size :], polished.forces)
+
+
+def test_each_stage_screens_its_own_bones_at_its_start_and_a_resumed_run_reads_them_back(tmp_path):
+    config = skelevo.load_config(task="supine", seed=0, threads=1, population=6, max_iterations=4,
+                                 active_bones="auto", screen_vectors=20)  # fmt: skip
+    said = []
+    first = skelevo.run(config, out=tmp_path / "run", render=False, export=False, on_message=said.append)
+    screens = [line for line in said if line.startswith("bone screen:")]
+    assert len(screens) == len(first.record.stages) >= 2  # the sit passed, so the crouch screened at its start
+    for k, stage in enumerate(first.record.stages):
+        chosen = json.loads((first.directory / f"stage-{k + 1}.bone-screen.json").read_text())
+        assert chosen["evaluations"] == 20 and tuple(chosen["active_bones"]) == stage.active_bones
+    assert first.record.stages[0].active_bones != first.record.stages[1].active_bones  # each its own
+    from skelevo.motion import replay_members
+
+    [again] = replay_members(first.directory, [None], None, stage=1).motions  # with the bones the stage chose
+    assert again.fitness == first.record.stages[1].best.fitness
+    recorded = _result(first.directory)
+    (first.directory / "result.json").unlink()  # as if killed after the last checkpoint
+    said.clear()
+    resumed = skelevo.run(resume=first.directory, render=False, export=False, on_message=said.append)
+    assert not [line for line in said if line.startswith("bone screen:")]  # read back, not screened again
+    assert _result(resumed.directory) == recorded
 
 
 def test_a_staged_run_of_the_library_names_its_arguments_not_flags(quick, tmp_path):
-    with pytest.raises(ConfigError) as error:
-        skelevo.run(quick[0], out=tmp_path / "ray", backend="ray", render=False, export=False)
-    assert error.value.field == "backend" and "--" not in str(error.value) and not (tmp_path / "ray").exists()
+    with pytest.raises(ConfigError) as error:  # refused before anything is written
+        skelevo.run(quick[0], out=tmp_path / "ray", workers=2, render=False, export=False)
+    assert error.value.field == "workers" and "--" not in str(error.value) and not (tmp_path / "ray").exists()
     with pytest.raises(ConfigError) as error:
         skelevo.replay(quick[1], member=0)
     assert error.value.field == "member"

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from skelevo.config import Config
+from skelevo.simulation import StageStart
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
@@ -22,9 +23,12 @@ def _ranks(x: np.ndarray) -> np.ndarray:
     return np.argsort(np.argsort(x, axis=0, kind="stable"), axis=0).astype(float)
 
 
-def screen_bones(config: Config, rng: np.random.Generator) -> tuple[list[int], np.ndarray, int]:
+def screen_bones(
+    config: Config, rng: np.random.Generator, start: StageStart | None = None
+) -> tuple[list[int], np.ndarray, int]:
     """Returns (the chosen bones' 1-based indices in index order, every bone's correlation
-    with -Psi (n_bones,), the evaluations the screen spent)."""
+    with -Psi (n_bones,), the evaluations the screen spent). start: a chained stage's
+    start (``skelevo.stages``); None: the config's start pose."""
     from skelevo.evaluator import Evaluator
     from skelevo.skeleton import load_skeleton
 
@@ -33,7 +37,7 @@ def screen_bones(config: Config, rng: np.random.Generator) -> tuple[list[int], n
     every = config.model_copy(
         update={"forces": config.forces.model_copy(update={"active_bones": [b.index for b in skeleton.bones]})}
     )
-    with Evaluator(every) as evaluator:
+    with Evaluator(every, start=start) as evaluator:
         plan = evaluator.plan
         scale = keep / n_bones
         genomes = rng.uniform(scale * plan.alpha, scale * plan.beta, size=(config.forces.screen_vectors, plan.size))
@@ -57,11 +61,13 @@ def screen_bones(config: Config, rng: np.random.Generator) -> tuple[list[int], n
     return sorted(chosen), correlation, len(genomes)
 
 
-def with_screened_bones(config: Config, rng: np.random.Generator) -> tuple[Config, np.ndarray, int]:
+def with_screened_bones(
+    config: Config, rng: np.random.Generator, start: StageStart | None = None
+) -> tuple[Config, np.ndarray, int]:
     """Returns the config with ``forces.active_bones`` chosen by the screen, the
     correlations and the screen's evaluations; a config with a list is returned as is."""
     if config.forces.active_bones != "auto":
         return config, np.array([]), 0
-    chosen, correlation, spent = screen_bones(config, rng)
+    chosen, correlation, spent = screen_bones(config, rng, start)
     forces = config.forces.model_copy(update={"active_bones": chosen})
     return config.model_copy(update={"forces": forces}), correlation, spent

@@ -290,15 +290,15 @@ def run(
         source = source or default_source
         if threads is not None:
             config = with_overrides(config, {"threads": threads}, "threads")
-        # A staged task has no bone screen: skelevo.stages refuses "auto" with the stage it is in.
+        # A staged task screens each stage's bones at the stage's own start (skelevo.stages).
         config, screen = (config, None) if config.stages else screen_bones(config, say)
         directory = Path(out) if out is not None else default_directory(config)
         resuming = rundir.choose(directory, config, force)
     kept = None
+    options = {"address": address, "workers": workers, "batch_size": batch_size}
     if config.stages:
-        _evolve_stages_in(directory, config, resuming, backend, say, on_iteration)
+        _evolve_stages_in(directory, config, resuming, backend, options, say, on_iteration)
     else:
-        options = {"address": address, "workers": workers, "batch_size": batch_size}
         kept = _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
     done = RunRecord.load(directory)
     from skelevo.motion import RunSimulations
@@ -343,6 +343,7 @@ def _evolve_in(
     from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
     from skelevo.evaluator import Evaluator
     from skelevo.evolution import replay
+    from skelevo.polish import polish_line, polish_run
     from skelevo.results import iteration_record, jsonable, machine_info, result_record, resumed_timings, write_json
 
     started = time.perf_counter()
@@ -388,7 +389,10 @@ def _evolve_in(
             result = evolve(evaluator, config, optimizer, so_far, on_step)
             if keeping:
                 evaluator.keep_motions(False)  # the polish's genomes are no member of the iterations
-            polished = _polish(evaluator, config, result, say) if config.evolution.polish and result.success else None
+            polished = None
+            if config.evolution.polish and result.success:
+                polished = polish_run(evaluator, scene.plan, config, result)
+                say(polish_line(result, polished))
         except KeyboardInterrupt:
             raise RunInterrupted(out, saved_iteration(out)) from None
     record = result_record(
@@ -415,40 +419,6 @@ def _evolve_in(
     _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
     return evaluator.motions if keeping else None
-
-
-def _polish(evaluator: Backend, config: Config, result: EvolutionResult, say: Say):
-    """Returns the polished last population (``skelevo.polish``) of a successful run.
-
-    Its generator is the run's seed with stream 3 (the bone screen's is 1), so a resumed
-    run polishes to the same result."""
-    from skelevo.polish import polish
-
-    last = result.history[-1]
-    evolution = config.evolution
-    impulse = last.skeletons["impulse_bw"]
-    rng = np.random.default_rng([config.seed, 3])
-    weights = {"foot_slide": evolution.polish_slide_weight, "jitter": evolution.polish_jitter_weight}
-    # The members' slide and jitter are not recorded by the evolution: simulated once more when they count.
-    measured = evaluator(last.forces) if any(weights.values()) else None
-    polished = polish(
-        evaluator,
-        evaluator.scene.plan,
-        last.forces,
-        impulse,
-        evolution.polish,
-        evolution.polish_sigma,
-        evolution.polish_genes,
-        rng,
-        weights=weights,
-        measured=None if measured is None else {k: getattr(measured, k) for k in weights},
-    )
-    before, after = impulse[last.best], polished.impulse[polished.best]
-    say(
-        f"polish: {evolution.polish} iterations, {polished.evaluations} evaluations: the best needs {after:.3f} x "
-        f"body weight x 1 s of external impulse, was {before:.3f} ({100 * (1 - after / before):.0f} % less)"
-    )
-    return polished
 
 
 def _add_polish(record: dict, polished, scene, threads: int) -> None:
@@ -516,34 +486,50 @@ def _evolve_stages_in(
     config: Config,
     resuming: bool,
     backend: str,
+    options: dict,
     say: Say,
     on_iteration: Callable[[IterationRecord], None] | None,
 ) -> None:
     """Runs a staged config's stages in the run directory (``skelevo.stages``: each stage
-    checkpointed after every iteration) and writes result.json."""
+    checkpointed after every iteration, on ``backend``) and writes result.json."""
+    from contextlib import nullcontext
+
     from skelevo import rundir
-    from skelevo.results import iteration_record, jsonable, write_json
+    from skelevo.backends import check_options
+    from skelevo.results import iteration_record, jsonable, machine_info, write_json
     from skelevo.stages import check_stages, run_stages, saved_stage, staged_record
 
-    if backend != "threads":
-        raise ConfigError("a staged task runs on the threads backend", field="backend", value=backend)
-    check_stages(config)  # bad key poses fail here, before any file
+    check_stages(config)  # bad key poses and backend options fail here, before any file
+    check_options(backend, **options)
     _make_dir(out)
 
     def tell(row) -> None:  # the row as result.json will hold it
         if on_iteration is not None:
             on_iteration(IterationRecord.from_json(jsonable(iteration_record(row))))
 
+    def open_stage(stage_cfg: Config, start):
+        return open_evaluator(stage_cfg, backend=backend, start=start, **options)
+
     say(
         f"{config.evolution.population} skeletons, seed {config.seed}, {len(config.stages)} stages, run directory {out}"
     )
-    with rundir.interrupts_as_keyboard_interrupt():
+    if backend == "ray":  # one cluster for every stage, not one each
+        from skelevo.backends.ray import connection
+
+        cluster = connection(options.get("address"), options.get("workers"))
+    else:
+        cluster = nullcontext()
+    with rundir.interrupts_as_keyboard_interrupt(), cluster:
         try:
-            runs = run_stages(config, out, resuming, on_row=tell, on_message=say)
+            runs = run_stages(config, out, resuming, on_row=tell, on_message=say, open_backend=open_stage)
         except KeyboardInterrupt:
             raise RunInterrupted(out, saved_stage(out)[1]) from None
-    record = staged_record(config, runs, {"optimizer": config.evolution.optimizer})
-    _add_realism(record, runs[-1].scene, runs[-1].result, config.threads)  # the last stage's best
+    machine = {**machine_info(), "backend": backend, **{k: v for k, v in options.items() if v is not None}}
+    record = staged_record(config, runs, {"optimizer": config.evolution.optimizer, "machine": machine})
+    last = runs[-1]
+    if last.polished is not None:
+        _add_polish(record, last.polished, last.scene, config.threads)
+    _add_realism(record, last.scene, last.result, config.threads)  # the last stage's best
     if record["success"]:  # and the whole get-up, every stage's best in sequence
         from skelevo.realism import measure_getup
         from skelevo.stages import handed_over

@@ -63,11 +63,10 @@ def open_run(run_dir: Path, threads: int | None = 1, stage: int | None = None) -
     start = None
     k = result.stage_index(stage)
     if k is not None:
-        from skelevo.config import stage_config
-        from skelevo.stages import chained_starts
+        from skelevo.stages import chained_starts, ran_config
 
         start = chained_starts(config, result.stages[: k + 1], run_dir, threads)[k]
-        config = stage_config(config, k)
+        config = ran_config(config, k, result.stages[k])
     evaluator = Evaluator(config, threads=threads, start=start)
     if start is None:
         try:

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skelevo import operators
+from skelevo.config import Config
+from skelevo.evolution import EvolutionResult
 from skelevo.fitness import Fitness
 from skelevo.impulses import ImpulsePlan
 
@@ -111,6 +113,41 @@ def polish(
             on_step(step)
     result.population, result.impulse, result.best = population, impulse, int(operators.rank(need())[0])
     return result
+
+
+def polish_run(evaluate: Callable[[np.ndarray], Fitness], plan: ImpulsePlan, config: Config, result: EvolutionResult):
+    """Returns the polished last population of a successful evolution (of a staged run:
+    of its last stage), with config.evolution's polish settings.
+
+    evaluate: the run's backend (any). Its generator is the run's seed with stream 3 (the
+    bone screen's is 1), so a resumed run polishes to the same result."""
+    last = result.history[-1]
+    evolution = config.evolution
+    weights = {"foot_slide": evolution.polish_slide_weight, "jitter": evolution.polish_jitter_weight}
+    # The members' slide and jitter are not recorded by the evolution: simulated once more when they count.
+    measured = evaluate(last.forces) if any(weights.values()) else None
+    return polish(
+        evaluate,
+        plan,
+        last.forces,
+        last.skeletons["impulse_bw"],
+        evolution.polish,
+        evolution.polish_sigma,
+        evolution.polish_genes,
+        np.random.default_rng([config.seed, 3]),
+        weights=weights,
+        measured=None if measured is None else {k: getattr(measured, k) for k in weights},
+    )
+
+
+def polish_line(result: EvolutionResult, polished: PolishResult) -> str:
+    """Returns the line saying what polish did to the best's external impulse."""
+    last = result.history[-1]
+    before, after = last.skeletons["impulse_bw"][last.best], polished.impulse[polished.best]
+    return (
+        f"polish: {len(polished.steps)} iterations, {polished.evaluations} evaluations: the best needs {after:.3f} x "
+        f"body weight x 1 s of external impulse, was {before:.3f} ({100 * (1 - after / before):.0f} % less)"
+    )
 
 
 def mutate_some(rng: np.random.Generator, parent: np.ndarray, n: int, sigma: np.ndarray, genes: int) -> np.ndarray:

@@ -249,8 +249,9 @@ class RunRecord:
         """Returns member ``number`` (1-based; None: the best) of an iteration (1-based;
         None: the last) (of a staged run: of stage ``stage``, 0-based, default the last);
         raises ConfigError (field "member" or "iteration") when there is no such one."""
-        if number is None and iteration is None and stage is None and self.polished is not None:
-            return self.polished
+        last_stage = stage is None or (bool(self.stages) and stage == len(self.stages) - 1)
+        if number is None and iteration is None and last_stage and self.polished is not None:
+            return self.polished  # the polished best: of the run (of a staged run, of its last stage)
         row = self.iteration(iteration, stage)
         if number is None:
             return row.best_member

@@ -9,8 +9,14 @@ stage runs the configured optimizer until its goal is met (for the paper's: ever
 skeleton of the population) or its iteration limit; the run fails at the first stage
 that does not succeed.
 
+A stage whose ``forces.active_bones`` is "auto" (``skelevo run --auto-bones``) screens
+its bones at its own start (``skelevo.bone_screen``, generator [seed, 1, k]); with
+``evolution.polish`` the last stage's population is polished once it succeeds
+(``skelevo.polish``). Any backend runs the stages (``open_backend``: threads or Ray).
+
 Run directory: ``seated_state.npy`` is stage 1's start, ``stage-K-start.npy`` stage K's
-(K >= 2), ``stage-K.checkpoint.json`` the ask/tell history of stage K. A resumed run
+(K >= 2), ``stage-K.bone-screen.json`` what stage K's screen chose and spent,
+``stage-K.checkpoint.json`` the ask/tell history of stage K. A resumed run
 replays every stored stage without simulating (one simulation of each finished stage's
 best genome regenerates the next stage's start, checked against the stored one), so it
 ends with the same result as an uninterrupted run.
@@ -18,6 +24,7 @@ ends with the same result as an uninterrupted run.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -29,14 +36,15 @@ from skelevo import rundir
 from skelevo.checkpoint import load_checkpoint, save_checkpoint, saved_iteration
 from skelevo.config import Config, PoseConfig, line_of, stage_config
 from skelevo.errors import ConfigError
-from skelevo.evaluator import Evaluator, evaluate
+from skelevo.evaluator import Backend, Evaluator
 from skelevo.evolution import EvolutionResult, evolve, replay
 from skelevo.initial_pose import checked_pose, key_pose
 from skelevo.model import build_model
 from skelevo.optimizers import Iteration, make_optimizer
+from skelevo.polish import PolishResult, polish_line, polish_run
 from skelevo.record import StageRecord
-from skelevo.results import machine_info, outcome_record, resumed_timings, write_npy
-from skelevo.simulation import Scene, StageStart
+from skelevo.results import jsonable, machine_info, outcome_record, resumed_timings, write_json, write_npy
+from skelevo.simulation import Scene, Simulator, StageStart
 from skelevo.skeleton import load_skeleton
 from skelevo.start_pose import check_posture
 from skelevo.tasks import load_task
@@ -50,6 +58,11 @@ def checkpoint_name(k: int) -> str:
 def start_file(k: int) -> str:
     """Returns the file holding the start state of stage k (0-based)."""
     return "seated_state.npy" if k == 0 else f"stage-{k + 1}-start.npy"
+
+
+def screen_name(k: int) -> str:
+    """Returns the file recording what stage k's (0-based) bone screen chose and spent."""
+    return f"stage-{k + 1}.bone-screen.json"
 
 
 def stage_index(config: Config, key: str) -> int:
@@ -66,8 +79,6 @@ def check_stages(config: Config) -> list[Config]:
     """Returns every stage's config, its key pose checked against the skeleton (ConfigError
     naming stages[k].key_pose), before anything is simulated or written."""
     configs = [stage_config(config, k) for k in range(len(config.stages))]
-    if config.evolution.polish:  # polish ranks one population; a staged run has one a stage (not built yet)
-        raise ConfigError("is for tasks without stages (not available for staged tasks yet)", field="polish")
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
     for k, stage in enumerate(config.stages):
         try:
@@ -79,9 +90,35 @@ def check_stages(config: Config) -> list[Config]:
             raise ConfigError(_in_task_file(config, k, str(exc))) from None
         if configs[k].evolution.population != config.evolution.population:
             raise ConfigError(f"stages[{k + 1}].evolution.population: every stage has the task's population")
-        if configs[k].forces.active_bones == "auto":
-            raise ConfigError(f'stages[{k + 1}].forces.active_bones: "auto" is not available for staged tasks')
     return configs
+
+
+def with_bones(config: Config, bones: Sequence[int]) -> Config:
+    """Returns a stage's config with the active bones a run chose for it, when it says
+    "auto" (as is otherwise)."""
+    if config.forces.active_bones != "auto":
+        return config
+    return config.model_copy(update={"forces": config.forces.model_copy(update={"active_bones": list(bones)})})
+
+
+def ran_config(config: Config, k: int, stage: StageRecord) -> Config:
+    """Returns stage k's (0-based) config as a finished run ran it (its screened bones)."""
+    return with_bones(stage_config(config, k), stage.active_bones)
+
+
+def screened(stage_cfg: Config, start: StageStart | None, seed: int, k: int) -> tuple[Config, dict | None]:
+    """Returns stage k's config with its bones chosen by the screen at its start when it
+    says "auto" (generator [seed, 1, k]), and the screen's record (None: bones listed)."""
+    if stage_cfg.forces.active_bones != "auto":
+        return stage_cfg, None
+    from skelevo.bone_screen import with_screened_bones
+
+    chosen, correlation, spent = with_screened_bones(stage_cfg, np.random.default_rng([seed, 1, k]), start)
+    return chosen, {
+        "evaluations": spent,
+        "active_bones": list(chosen.forces.active_bones),
+        "correlation_with_minus_psi": correlation.tolist(),  # per bone 1..n, Spearman
+    }
 
 
 def stage_key_pose(config: Config, k: int) -> PoseConfig:
@@ -102,18 +139,25 @@ def _in_task_file(config: Config, k: int, message: str) -> str:
     return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
 
 
-def next_start(evaluator: Evaluator, result: EvolutionResult) -> StageStart:
+def next_start(evaluator: Backend, result: EvolutionResult) -> StageStart:
     """Returns where the next stage starts: the settled end of the best skeleton of this
     stage's last iteration (simulated once more: the simulation is deterministic)."""
     last = result.history[-1]
     return settled_end(evaluator, last.forces[last.best])
 
 
-def settled_end(evaluator: Evaluator, genome: np.ndarray) -> StageStart:
+def settled_end(evaluator: Backend, genome: np.ndarray) -> StageStart:
     """Returns the end of one genome's motion (n_genes,) as the start of the next stage,
     its time set to 0, with the tone holding this stage's key pose (as angles: found for
-    the body when it names a posture)."""
-    _, outcome = evaluate(evaluator.simulator, evaluator.goal, np.asarray(genome)[None])
+    the body when it names a posture). Simulated in this process, wherever the backend's
+    evaluations run (the same physics, bit for bit)."""
+    simulator = getattr(evaluator, "simulator", None)
+    local = Simulator(evaluator.scene, threads=1) if simulator is None else None
+    try:
+        outcome = (simulator or local).run(np.asarray(genome, dtype=float)[None])
+    finally:
+        if local is not None:
+            local.close()
     state = outcome.final_state[0].copy()
     state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
     return StageStart(state, evaluator.scene.key_pose)
@@ -121,8 +165,9 @@ def settled_end(evaluator: Evaluator, genome: np.ndarray) -> StageStart:
 
 def handed_over(runs: list[StageRun]) -> list[tuple[Scene, np.ndarray]]:
     """Returns each stage's scene and the genome (n_genes,) N·s of the best it handed over
-    (of the last stage, its best): the staged run's whole motion (``realism.measure_getup``)."""
-    return [(run.scene, run.result.history[-1].forces[run.result.history[-1].best]) for run in runs]
+    (of the last stage, its best, after polish the polished best): the staged run's whole
+    motion (``realism.measure_getup``)."""
+    return [(run.scene, run.best) for run in runs]
 
 
 def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
@@ -143,6 +188,16 @@ class StageRun:
     wall_s: float
     simulated_steps: int
     scene: Scene  # where it ran: its start, key pose and goal
+    bone_screen: dict | None = None  # what its screen chose and spent (active_bones "auto")
+    polished: PolishResult | None = None  # of the last stage, with evolution.polish
+
+    @property
+    def best(self) -> np.ndarray:
+        """Returns the genome (n_genes,) N·s of its best: of the last iteration, or polished."""
+        if self.polished is not None:
+            return self.polished.population[self.polished.best]
+        last = self.result.history[-1]
+        return last.forces[last.best]
 
 
 def stage_header(k: int, n: int, name: str) -> str:
@@ -154,6 +209,11 @@ def _quiet(_) -> None:
     """Drops a message or row: a library says nothing unless asked."""
 
 
+def threads_backend(threads: int | None = None) -> Callable[[Config, StageStart | None], Backend]:
+    """Returns what opens a stage's evaluator in this process (native threads; None: the config's)."""
+    return lambda stage_cfg, start: Evaluator(stage_cfg, threads=threads, start=start)
+
+
 def run_stages(
     config: Config,
     out: Path | None,
@@ -161,23 +221,56 @@ def run_stages(
     threads: int | None = None,
     on_row: Callable[[Iteration], None] = _quiet,
     on_message: Callable[[str], None] = _quiet,
+    open_backend: Callable[[Config, StageStart | None], Backend] | None = None,
 ) -> list[StageRun]:
     """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
     up to the first that did not succeed. on_message gets the line opening each stage
-    (``stage_header``), on_row each row of its iteration table (those replayed from its
-    checkpoint included, so each stage's table starts at iteration 1). KeyboardInterrupt
-    passes through after the last checkpoint is written. out None: nothing is written
-    (a benchmark's run)."""
+    (``stage_header``) and the lines of its bone screen and polish, on_row each row of its
+    iteration table (those replayed from its checkpoint included, so each stage's table
+    starts at iteration 1). open_backend(stage config, start): a stage's evaluator
+    (default: ``threads_backend(threads)``). KeyboardInterrupt passes through after the
+    last checkpoint is written. out None: nothing is written (a benchmark's run)."""
     configs = check_stages(config)
+    open_backend = open_backend or threads_backend(threads)
     runs: list[StageRun] = []
     start: StageStart | None = None
     for k, stage_cfg in enumerate(configs):
         on_message(stage_header(k, len(configs), config.stages[k].name))
-        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, threads, on_row)
+        stage_cfg, screen = _stage_bones(config, k, stage_cfg, start, out, resuming, on_message)
+        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, open_backend, on_row, on_message)
+        run.bone_screen = screen
         runs.append(run)
         if not run.result.success:
             break
     return runs
+
+
+def _stage_bones(
+    config: Config,
+    k: int,
+    stage_cfg: Config,
+    start: StageStart | None,
+    out: Path | None,
+    resuming: bool,
+    on_message: Callable[[str], None],
+) -> tuple[Config, dict | None]:
+    """Returns stage k's config with its bones chosen when it says "auto", and the
+    screen's record: screened at its start and written to ``screen_name(k)``, or, resuming,
+    read back from there (the screen is deterministic; reading it saves its evaluations)."""
+    if stage_cfg.forces.active_bones != "auto":
+        return stage_cfg, None
+    path = None if out is None else out / screen_name(k)
+    if resuming and path is not None and path.is_file():
+        try:
+            screen = json.loads(path.read_text())
+            return with_bones(stage_cfg, [int(b) for b in screen["active_bones"]]), screen
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"{path}: cannot read ({exc}); cannot resume") from None
+    stage_cfg, screen = screened(stage_cfg, start, config.seed, k)
+    on_message(f"bone screen: {screen['evaluations']} evaluations chose active bones {screen['active_bones']}")
+    if path is not None:
+        write_json(path, jsonable(screen))
+    return stage_cfg, screen
 
 
 def _run_stage(
@@ -187,13 +280,14 @@ def _run_stage(
     start: StageStart | None,
     out: Path | None,
     resuming: bool,
-    threads: int | None,
+    open_backend: Callable[[Config, StageStart | None], Backend],
     on_row: Callable[[Iteration], None],
+    on_message: Callable[[str], None],
 ) -> tuple[StageRun, StageStart | None]:
-    """Runs stage k (0-based) from ``start``; returns it and the next stage's start (None
-    when it failed or is the last)."""
+    """Runs stage k (0-based) from ``start`` (and, the last, its polish); returns it and
+    the next stage's start (None when it failed or is the last)."""
     started = time.perf_counter()
-    with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
+    with open_backend(stage_cfg, start) as evaluator:
         scene = evaluator.scene
         if out is not None and k == 0:
             rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
@@ -220,6 +314,10 @@ def _run_stage(
         result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         last = k + 1 == len(config.stages)
         following = next_start(evaluator, result) if result.success and not last else None
+        polished = None
+        if last and result.success and stage_cfg.evolution.polish:
+            polished = polish_run(evaluator, scene.plan, stage_cfg, result)
+            on_message(polish_line(result, polished))
         spent = timings()
     run = StageRun(
         config.stages[k].name,
@@ -229,6 +327,7 @@ def _run_stage(
         spent["wall_s"],
         spent["simulated_steps"],
         scene,
+        polished=polished,
     )
     return run, following
 
@@ -257,6 +356,7 @@ def staged_record(config: Config, runs: list[StageRun], extra: dict) -> dict:
                 "evaluations": result.evaluations,
                 "diverged_evaluations": result.diverged,
                 "active_bones": run.active_bones,
+                **({"bone_screen": run.bone_screen} if run.bone_screen else {}),
                 "start_state": start_file(k),
                 **({"key_pose": run.scene.found_key_pose} if run.scene.found_key_pose is not None else {}),
                 **outcome_record(result),
@@ -297,7 +397,7 @@ def chained_starts(
     for k, stage in enumerate(stages[:-1]):
         if not stage.success:
             break
-        with Evaluator(stage_config(config, k), threads=threads, start=starts[-1]) as evaluator:
+        with Evaluator(ran_config(config, k, stage), threads=threads, start=starts[-1]) as evaluator:
             forces = stage.best.forces
             if forces.shape != (evaluator.scene.plan.size,):
                 raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
@@ -327,6 +427,7 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
         start = StageStart(state, stage_key_pose(config, k - 1))
     else:
         for j in range(k):
-            with Evaluator(stage_config(config, j), threads=threads, start=start) as evaluator:
+            stage_cfg = screened(stage_config(config, j), start, config.seed, j)[0]
+            with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
                 start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size))
-    return Evaluator(stage_config(config, k), threads=threads, start=start)
+    return Evaluator(screened(stage_config(config, k), start, config.seed, k)[0], threads=threads, start=start)

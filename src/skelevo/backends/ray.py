@@ -45,7 +45,7 @@ from skelevo.config import Config
 from skelevo.evaluator import Evaluator, merge
 from skelevo.fitness import Fitness
 from skelevo.impulses import ImpulsePlan
-from skelevo.simulation import make_scene
+from skelevo.simulation import StageStart, make_scene
 from skelevo.skeleton import skeleton_text
 
 INSTALL_HINT = "the ray backend needs Ray, which is not installed: pip install 'skelevo[ray]'"
@@ -134,13 +134,13 @@ def connection(address: str | None = None, cpus: int | None = None) -> Iterator[
 class SceneWorker:
     """A Ray actor: the experiment's scene, built once, and a one-thread simulator."""
 
-    def __init__(self, config: Config, skeleton: str):
+    def __init__(self, config: Config, skeleton: str, start: StageStart | None = None):
         # The skeleton travels as text: a file named in the config may exist only on the
-        # machine that started the run.
+        # machine that started the run. start: a chained stage's (skelevo.stages).
         with tempfile.TemporaryDirectory() as folder:
             path = Path(folder) / "skeleton.toml"
             path.write_text(skeleton)
-            self.evaluator = Evaluator(config.model_copy(update={"skeleton": str(path)}), threads=1)
+            self.evaluator = Evaluator(config.model_copy(update={"skeleton": str(path)}), threads=1, start=start)
 
     def evaluate(self, genomes: np.ndarray) -> tuple[Fitness, int]:
         """Returns the fitness of each genome and the physics steps it took."""
@@ -159,7 +159,8 @@ class RayEvaluator:
     """The Ray backend: batches of genomes evaluated by ``workers`` actors.
 
     batch_size: genomes per call to a worker; default: the genomes of a call divided
-    evenly over the workers.
+    evenly over the workers. start: a chained stage's start (``skelevo.stages``), sent to
+    every worker.
     """
 
     def __init__(
@@ -168,6 +169,7 @@ class RayEvaluator:
         address: str | None = None,
         workers: int | None = None,
         batch_size: int | None = None,
+        start: StageStart | None = None,
     ):
         self._stack = ExitStack()
         self._steps = 0
@@ -179,9 +181,9 @@ class RayEvaluator:
                 raise BackendError(f"the Ray cluster has {cpus} CPUs", field="workers", value=count)
             actor = ray.remote(num_cpus=1, max_restarts=RETRIES, max_task_retries=RETRIES)(SceneWorker)
             text = skeleton_text(config.skeleton)
-            self._workers = [actor.remote(config, text) for _ in range(count)]
+            self._workers = [actor.remote(config, text, start) for _ in range(count)]
             self.batch_size = batch_size
-            self.scene = make_scene(config)  # while the workers build theirs
+            self.scene = make_scene(config, start)  # while the workers build theirs
             self._check_workers()
         except BaseException:
             self.close()
