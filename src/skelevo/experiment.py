@@ -223,16 +223,6 @@ def default_directory(config: Config) -> Path:
     return Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-seed{config.seed}"
 
 
-def _make_dir(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"cannot write there ({exc.strerror})", field="out", value=out) from None
-
-
 def run(
     config: Config | str | Path | None = None,
     *,
@@ -297,7 +287,7 @@ def run(
     kept = None
     options = {"address": address, "workers": workers, "batch_size": batch_size}
     if config.stages:
-        _evolve_stages_in(directory, config, resuming, backend, options, say, on_iteration)
+        _evolve_stages_in(directory, config, resuming, source, backend, options, say, on_iteration)
     else:
         kept = _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
     done = RunRecord.load(directory)
@@ -361,7 +351,7 @@ def _evolve_in(
             evaluator.keep_motions()
         optimizer = make_optimizer(evaluator, config)
         checkpoint = load_checkpoint(out, config, optimizer.name, scene.plan.size) if resuming else None
-        _make_dir(out)
+        rundir.make_dir(out)
         rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
         if screen:
             write_json(out / BONE_SCREEN, screen)
@@ -485,6 +475,7 @@ def _evolve_stages_in(
     out: Path,
     config: Config,
     resuming: bool,
+    source: str,
     backend: str,
     options: dict,
     say: Say,
@@ -500,15 +491,14 @@ def _evolve_stages_in(
     from skelevo.stages import check_stages, run_stages, saved_stage, staged_record
 
     check_stages(config)  # bad key poses and backend options fail here, before any file
-    check_options(backend, **options)
-    _make_dir(out)
+    check_options(backend, **options)  # the directory is made once stage 1's scene is built
 
     def tell(row) -> None:  # the row as result.json will hold it
         if on_iteration is not None:
             on_iteration(IterationRecord.from_json(jsonable(iteration_record(row))))
 
     def open_stage(stage_cfg: Config, start):
-        return open_evaluator(stage_cfg, backend=backend, start=start, **options)
+        return open_evaluator(stage_cfg, source, backend, start=start, **options)
 
     say(
         f"{config.evolution.population} skeletons, seed {config.seed}, {len(config.stages)} stages, run directory {out}"

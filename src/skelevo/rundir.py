@@ -104,6 +104,18 @@ def choose(out: Path, config: Config, force: bool) -> bool:
     return False
 
 
+def make_dir(out: Path) -> None:
+    """Makes the run directory (and its parents); raises ConfigError (field "out") when
+    it cannot be written."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"cannot write there ({exc.strerror})", field="out", value=out) from None
+
+
 def start(out: Path, config: Config, seated_state: np.ndarray, resuming: bool, found_start: dict | None = None) -> None:
     """Writes the files that define the run; when resuming, checks the directory's copies
     describe the same run (same skeleton, same seated state from this MuJoCo). found_start:

@@ -268,7 +268,8 @@ def _stage_bones(
             raise ConfigError(f"{path}: cannot read ({exc}); cannot resume") from None
     stage_cfg, screen = screened(stage_cfg, start, config.seed, k)
     on_message(f"bone screen: {screen['evaluations']} evaluations chose active bones {screen['active_bones']}")
-    if path is not None:
+    if path is not None:  # the screen built the stage's scene: its start and bones are good
+        rundir.make_dir(out)
         write_json(path, jsonable(screen))
     return stage_cfg, screen
 
@@ -289,7 +290,8 @@ def _run_stage(
     started = time.perf_counter()
     with open_backend(stage_cfg, start) as evaluator:
         scene = evaluator.scene
-        if out is not None and k == 0:
+        if out is not None and k == 0:  # made only now: a start or bones that fail leave nothing
+            rundir.make_dir(out)
             rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
         elif out is not None:
             _check_or_store(out, k, scene.seated_state, resuming)
