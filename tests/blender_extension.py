@@ -178,6 +178,8 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
         [
             skelevo,
             "run",
+            "--task",
+            "crouch",  # the panel's default task
             "--skeleton",
             str(cli / "rig.skeleton.toml"),
             "--seed",

@@ -30,8 +30,9 @@ def require_gl() -> None:
 
 @pytest.fixture(scope="session")
 def config():
-    """The shipped default experiment."""
-    return load_config()
+    """The crouch task: the one-stage experiment (the shipped defaults, no task sections)
+    the machinery tests run; the default experiment, floor-sit, has two stages."""
+    return load_config(task="crouch")
 
 
 @pytest.fixture(scope="session")
@@ -42,11 +43,11 @@ def evaluator(config):
 
 @pytest.fixture(scope="session")
 def measuring_evaluator():
-    """The default experiment with a polish that weighs foot slide and jitter, so that its
+    """The crouch task with a polish that weighs foot slide and jitter, so that its
     simulation measures them for every skeleton."""
     import skelevo
 
-    weighed = skelevo.load_config(polish=1, polish_slide_weight=1.0, polish_jitter_weight=1.0)
+    weighed = skelevo.load_config(task="crouch", polish=1, polish_slide_weight=1.0, polish_jitter_weight=1.0)
     with Evaluator(weighed, threads=2) as ev:
         yield ev
 

@@ -17,7 +17,7 @@ from skelevo.cli import main
 from skelevo.record import RunRecord
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"seed": 3, "max_iterations": 2, "threads": 1}
+SMALL = {"task": "crouch", "seed": 3, "max_iterations": 2, "threads": 1}  # one stage: quick
 
 
 def _without_timings(path: Path) -> dict:
@@ -37,7 +37,19 @@ def library_run(tmp_path_factory):
 
 def test_the_command_and_the_library_write_the_same_result_for_the_same_seed(library_run, tmp_path):
     run, _ = library_run
-    argv = ["run", "--seed", "3", "--max-iterations", "2", "--threads", "1", "--no-render", "--no-export"]
+    argv = [
+        "run",
+        "--task",
+        "crouch",
+        "--seed",
+        "3",
+        "--max-iterations",
+        "2",
+        "--threads",
+        "1",
+        "--no-render",
+        "--no-export",
+    ]
     assert main([*argv, "--out", str(tmp_path / "cli")]) in (0, 1)
     assert _without_timings(tmp_path / "cli") == _without_timings(run.directory)
 
@@ -152,7 +164,7 @@ def test_the_motions_the_evolution_keeps_are_those_a_fresh_simulation_of_the_run
         evaluator.keep_motions()
         for genome in reversed(list(genomes.values())):  # one at a time, in another order than the evolution's
             evaluator(genome[None, :])
-    kept = RunSimulations(run.directory, threads=1, kept=evaluator.motions).of()
+    kept = RunSimulations(run.directory, threads=1, kept={None: evaluator.motions}).of()
     fresh = RunSimulations(run.directory, threads=1).of()
     assert len(kept.qpos) == len(fresh.qpos) == len(genomes)
     for j, genome in enumerate(kept.forces):

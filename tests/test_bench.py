@@ -19,7 +19,7 @@ def _bench(tmp_path, capsys, *argv):
 
 
 def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(tmp_path, capsys):
-    record, table, markdown = _bench(tmp_path, capsys, "reproduce", "--seeds", "0:2")
+    record, table, markdown = _bench(tmp_path, capsys, "reproduce", "--task", "crouch", "--seeds", "0:2")
     res = record["results"]
     assert [r["seed"] for r in res["per_run"]] == [0, 1]
     assert res["runs"] == 2 and res["successes"] == sum(r["success"] for r in res["per_run"])
@@ -28,10 +28,24 @@ def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(
     assert res["iterations_to_success"]["max"] == iterations[-1]
     assert "paper" in markdown and markdown == table == record["markdown"]
     assert record["machine"]["cores"] >= 1 and record["commit"]
-    assert record["command"].startswith("skelevo bench reproduce --seeds 0:2")
+    assert record["command"].startswith("skelevo bench reproduce --task crouch --seeds 0:2")
 
     run_dir = tmp_path / "plain"
-    main(["run", "--seed", "1", "--threads", "1", "--no-render", "--no-export", "--out", str(run_dir)])
+    main(
+        [
+            "run",
+            "--task",
+            "crouch",
+            "--seed",
+            "1",
+            "--threads",
+            "1",
+            "--no-render",
+            "--no-export",
+            "--out",
+            str(run_dir),
+        ]
+    )
     plain = json.loads((run_dir / "result.json").read_text())
     assert (plain["iterations"], plain["evaluations"]) == (
         res["per_run"][1]["iterations"],
@@ -79,11 +93,25 @@ def test_run_times_the_command_with_its_cpu_time_and_the_load_beside_each_repeti
 
 
 def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_path, capsys):
-    record, table, markdown = _bench(tmp_path, capsys, "realism", "--seeds", "0:1")
+    record, table, markdown = _bench(tmp_path, capsys, "realism", "--task", "crouch", "--seeds", "0:1")
     res = record["results"]
     [one] = res["per_run"]
     run_dir = tmp_path / "plain"
-    main(["run", "--seed", "0", "--threads", "1", "--no-render", "--no-export", "--out", str(run_dir)])
+    main(
+        [
+            "run",
+            "--task",
+            "crouch",
+            "--seed",
+            "0",
+            "--threads",
+            "1",
+            "--no-render",
+            "--no-export",
+            "--out",
+            str(run_dir),
+        ]
+    )
     plain = json.loads((run_dir / "result.json").read_text())
     assert one["realism"] == plain["best"]["realism"]
     assert res["summary"]["rise_duration_s"]["median"] == one["realism"]["rise_duration_s"]
@@ -92,7 +120,7 @@ def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_
 
 def test_bodies_runs_the_task_on_every_body_of_the_sweep_across_sex_stature_and_mass(tmp_path, capsys):
     quick = tmp_path / "quick.toml"
-    quick.write_text("[evolution]\npopulation = 4\nmax_iterations = 2\n")
+    quick.write_text('task = "crouch"\n[evolution]\npopulation = 4\nmax_iterations = 2\n')
     record, table, markdown = _bench(tmp_path, capsys, "bodies", "--config", str(quick), "--seeds", "0:1")
     rows = record["results"]["bodies"]
     assert [r["skeleton"] for r in rows[:2]] == ["adult-male", "adult-male-neck"]

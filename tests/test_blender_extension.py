@@ -128,7 +128,9 @@ def test_an_armature_alone_from_a_bvh_learns_with_a_stand_in_skin_that_leaves_no
 def test_progress_reads_the_iteration_table_skelevo_run_prints(tmp_path):
     pipeline = _module("pipeline")
     out = tmp_path / "run"
-    done = subprocess.run([SKELEVO, "run", "--out", out, "--no-render", "--no-export"], capture_output=True, text=True)
+    done = subprocess.run(
+        [SKELEVO, "run", "--task", "crouch", "--out", out, "--no-render", "--no-export"], capture_output=True, text=True
+    )
     progress = pipeline.Progress(step="learning")
     for line in done.stdout.splitlines():
         progress.read(line)

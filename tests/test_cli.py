@@ -94,8 +94,11 @@ def test_a_partial_config_may_choose_other_active_bones(tmp_path):
 
 
 def test_the_shipped_default_file_and_the_typed_defaults_agree():
-    default = load_config()  # the default file, then its task (crouch), which adds only its [start]
-    assert default.start.posture == "crouch" and default.model_copy(update={"start": None}) == Config()
+    crouch = load_config(task="crouch")  # the default file, then the crouch task, which adds only its [start]
+    assert (
+        crouch.start.posture == "crouch" and crouch.model_copy(update={"start": None, "task": "floor-sit"}) == Config()
+    )
+    assert load_config().task == Config().task == "floor-sit"  # the default experiment: the paper's seat
 
 
 def test_a_resumed_run_refuses_choices_that_belong_to_the_stored_run(tmp_path, capsys):

@@ -34,7 +34,22 @@ def run_dir(tmp_path_factory):
     """One iteration of the default experiment, seed 0 (its best skeleton stands);
     `skelevo run` exports best.bvh and best.glb at its end."""
     out = tmp_path_factory.mktemp("export") / "run"
-    status = main(["run", "--out", str(out), "--threads", "2", "--seed", "0", "--max-iterations", "1", "--no-render"])
+    status = main(
+        [
+            "run",
+            "--task",
+            "crouch",
+            "--out",
+            str(out),
+            "--threads",
+            "2",
+            "--seed",
+            "0",
+            "--max-iterations",
+            "1",
+            "--no-render",
+        ]
+    )
     assert status in (0, 1)
     return out
 

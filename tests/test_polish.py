@@ -33,7 +33,7 @@ def test_polish_never_lets_a_skeleton_fall_nor_need_more_help(evaluator, standin
 
 def test_a_polished_run_records_what_changed_and_exports_the_polished_best(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "--polish", "3", "--threads", "2", "--no-render", "--out", str(out)]) == 0
+    assert main(["run", "--task", "crouch", "--polish", "3", "--threads", "2", "--no-render", "--out", str(out)]) == 0
     result = json.loads((out / "result.json").read_text())
     polished = result["polish"]
     assert polished["iterations"] == 3 and polished["evaluations"] == 27
@@ -45,7 +45,21 @@ def test_a_polished_run_records_what_changed_and_exports_the_polished_best(tmp_p
     assert "polish: 3 iterations, 27 evaluations" in capsys.readouterr().out
 
     again = tmp_path / "again"  # the same command again: the same polish
-    main(["run", "--polish", "3", "--threads", "1", "--no-render", "--no-export", "--out", str(again)])
+    main(
+        [
+            "run",
+            "--task",
+            "crouch",
+            "--polish",
+            "3",
+            "--threads",
+            "1",
+            "--no-render",
+            "--no-export",
+            "--out",
+            str(again),
+        ]
+    )
     second = json.loads((again / "result.json").read_text())
     assert second["polish"] == polished and second["best"] == result["best"]
 

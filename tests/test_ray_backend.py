@@ -26,7 +26,7 @@ def _result_without_timings(out: Path) -> dict:
 
 def test_without_ray_the_ray_backend_says_how_to_install_it_and_writes_nothing(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray now fails, as when it is not installed
-    status = main(["run", "--backend", "ray", "--out", str(tmp_path / "run")])
+    status = main(["run", "--task", "crouch", "--backend", "ray", "--out", str(tmp_path / "run")])
     error = capsys.readouterr().err
     assert status == 2 and error.count("\n") == 1
     assert "pip install 'skelevo[ray]'" in error
@@ -35,7 +35,7 @@ def test_without_ray_the_ray_backend_says_how_to_install_it_and_writes_nothing(m
 
 @pytest.mark.parametrize("option", [["--workers", "2"], ["--address", "auto"], ["--batch-size", "4"]])
 def test_ray_options_without_the_ray_backend_are_refused(option, tmp_path, capsys):
-    status = main(["run", *option, "--out", str(tmp_path / "run")])
+    status = main(["run", "--task", "crouch", *option, "--out", str(tmp_path / "run")])
     assert status == 2 and "needs --backend ray" in capsys.readouterr().err
 
 
@@ -91,7 +91,7 @@ def test_the_private_cluster_listens_on_loopback_only(ray_cluster):
 def test_a_run_on_a_cluster_gives_the_in_process_result(ray_cluster, tmp_path):
     """skelevo joins the running cluster by address in its own process, as a person would."""
     address = ray_cluster.get_runtime_context().gcs_address
-    common = ["run", "--seed", "3", "--max-iterations", "2", "--threads", "2"]
+    common = ["run", "--task", "crouch", "--seed", "3", "--max-iterations", "2", "--threads", "2"]
     ray_out, local_out = tmp_path / "ray", tmp_path / "local"
     command = [sys.executable, "-m", "skelevo.cli", *common, "--out", str(ray_out)]
     command += ["--backend", "ray", "--address", address, "--workers", "2", "--batch-size", "3"]

@@ -21,6 +21,7 @@ from skelevo.config import with_overrides
 from skelevo.evaluator import Evaluator
 
 QUICK = """\
+task = "crouch"
 seed = 2
 threads = 1
 [physics]

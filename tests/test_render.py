@@ -38,7 +38,7 @@ def run_dir(tmp_path_factory):
     rendered small by `skelevo render`."""
     require_gl()
     out = tmp_path_factory.mktemp("render") / "run"
-    base = ["--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     assert not (out / "run.mp4").exists()  # --no-render
     assert main(["render", str(out), "--width", str(WIDTH), "--fps", str(FPS), "--threads", "2"]) == 0
@@ -167,7 +167,9 @@ def _skelevo_without_gl(*argv):
 
 def test_without_opengl_a_run_still_writes_its_results_plots_and_report_and_says_how_to_render(tmp_path):
     out = tmp_path / "run"
-    done = _skelevo_without_gl("run", "--out", str(out), "--seed", "0", "--max-iterations", "1", "--threads", "2")
+    done = _skelevo_without_gl(
+        "run", "--task", "crouch", "--out", str(out), "--seed", "0", "--max-iterations", "1", "--threads", "2"
+    )
     assert done.returncode in (0, 1), done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "MUJOCO_GL" in lines[0] and "libegl1" in lines[0], done.stderr
@@ -264,7 +266,9 @@ def test_skelevo_run_simulates_nothing_again_for_its_exports_video_and_3d_view_a
 
     monkeypatch.setattr(motion, "evaluate", counted)
     out = tmp_path / "run"
-    assert main(["run", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]) in (0, 1)
+    assert main(
+        ["run", "--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]
+    ) in (0, 1)
     history = RunRecord.load(out).history
     assert sum(simulated) == 0  # the evolution kept every motion: the exports, video and view take them
     glbs = sorted(out.glob("population-*.glb"))
@@ -278,3 +282,16 @@ def test_skelevo_run_simulates_nothing_again_for_its_exports_video_and_3d_view_a
     render_run(alone, threads=2)  # the video as `skelevo render` writes it, at skelevo run's size and rate
     for name in ("run.mp4", "filmstrip.png", *(p.name for p in glbs)):
         assert (alone / name).read_bytes() == (out / name).read_bytes(), name
+
+
+def test_a_clip_plays_in_real_time_for_five_seconds_then_four_times_faster_until_its_slowest_skeleton_rests():
+    from skelevo.motion import REAL_TIME_S, TIME_LAPSE, clip_times, time_lapse_from
+
+    short = clip_times(3.0, 20)
+    assert np.allclose(np.diff(short), 1 / 20) and short[-1] == pytest.approx(3.0)  # all of it in real time
+    long = clip_times(12.0, 20)
+    first = time_lapse_from(20)
+    assert np.allclose(np.diff(long[:first]), 1 / 20) and long[first - 1] == pytest.approx(REAL_TIME_S)
+    assert np.allclose(np.diff(long[first - 1 :]), TIME_LAPSE / 20)  # then every 4th frame's time
+    assert 12.0 - TIME_LAPSE / 20 < long[-1] <= 12.0 + 1e-9  # on to the end
+    assert len(long) == first + 35  # 7 s more in 35 frames instead of 140

@@ -208,7 +208,23 @@ def _learn_and_export(rig: Path, tmp_path: Path, seed: int, extra: list[str] = (
     skeleton = tmp_path / f"{rig.stem}.skeleton.toml"
     assert main(["skeleton", "--from", str(rig), "--out", str(skeleton), *extra]) == 0
     run_dir = tmp_path / "run"
-    assert main(["run", "--skeleton", str(skeleton), "--seed", str(seed), "--no-render", "--out", str(run_dir)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--task",
+                "crouch",
+                "--skeleton",
+                str(skeleton),
+                "--seed",
+                str(seed),
+                "--no-render",
+                "--out",
+                str(run_dir),
+            ]
+        )
+        == 0
+    )
     result = json.loads((run_dir / "result.json").read_text())
     assert result["success"], "every skeleton stands"
     done = export_onto(run_dir, rig)

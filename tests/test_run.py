@@ -14,7 +14,9 @@ from skelevo.skeleton import load_skeleton
 
 def _run(tmp_path, name, *extra):
     out = tmp_path / name
-    status = main(["run", "--out", str(out), "--threads", "2", "--no-render", "--no-export", *extra])
+    status = main(
+        ["run", "--task", "crouch", "--out", str(out), "--threads", "2", "--no-render", "--no-export", *extra]
+    )
     return status, json.loads((out / "result.json").read_text()), out
 
 
@@ -75,7 +77,7 @@ def test_the_same_seed_and_config_give_the_same_result(short_run, tmp_path):
 
 def test_one_thread_gives_the_same_result_as_two(short_run, tmp_path):
     _, result, out = short_run
-    argv = ["--threads", "1", "--seed", "3", "--max-iterations", "2", "--no-render", "--no-export"]
+    argv = ["--task", "crouch", "--threads", "1", "--seed", "3", "--max-iterations", "2", "--no-render", "--no-export"]
     status = main(["run", "--out", str(tmp_path / "one"), *argv])
     single = json.loads((tmp_path / "one" / "result.json").read_text())
     assert status in (0, 1)

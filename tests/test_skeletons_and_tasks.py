@@ -102,27 +102,29 @@ def test_the_skeleton_command_writes_a_loadable_file_and_refuses_impossible_bodi
     assert all(name in listed for name in SHIPPED_BODIES)
 
 
-def test_the_shipped_tasks_are_listed_and_the_default_is_the_crouch(capsys):
+def test_the_shipped_tasks_are_listed_and_the_default_is_the_papers_seat_on_the_ground(capsys):
     assert {"crouch", "floor-sit", "chair", "supine", "prone"} <= set(shipped_tasks())
     assert main(["task", "--list"]) == 0
     listed = capsys.readouterr().out
     assert all(f"{name}:" in listed for name in ("crouch", "floor-sit", "chair", "supine", "prone"))
     default = parse_config(tomllib.loads(load_config().to_toml()))
-    assert default.task == "crouch" and default == load_config(task="crouch")
-    assert not default.scene.seat.enabled and default.poses.reach == "script"
-    assert default.start.posture == "crouch" and default.start.keep_given  # hand-set where it fits, else found
-    seated = load_config(task="floor-sit")  # the paper's start, found per body: buttocks, heels, hands down
-    assert seated.start.posture == "floor-sit" and seated.start.contacts == ["buttocks", "heels", "hands"]
+    assert default.task == "floor-sit" and default == load_config(task="floor-sit")
+    # the paper's start, found per body: buttocks, heels, hands down; then the crouch and the stand
+    assert default.start.posture == "floor-sit" and default.start.contacts == ["buttocks", "heels", "hands"]
+    assert [stage.name for stage in default.stages] == ["crouch", "stand"]
+    crouch = load_config(task="crouch")  # the start skelevo first shipped, one stage
+    assert not crouch.scene.seat.enabled and crouch.poses.reach == "script" and not crouch.stages
+    assert crouch.start.posture == "crouch" and crouch.start.keep_given  # hand-set where it fits, else found
 
 
-def test_the_floor_sit_has_solid_bodies_and_the_papers_default_does_not():
+def test_the_default_floor_sit_has_solid_bodies_and_the_crouch_does_not():
     config = load_config(task="floor-sit")
     assert config.physics.self_collision
     assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
     assert make_scene_model_pairs(config) > 100
     for task in ("crouch", "chair", "supine", "prone"):  # supine and prone: their crouch stage fails with it
         assert not load_config(task=task).physics.self_collision
-    assert make_scene_model_pairs(load_config()) == 0
+    assert make_scene_model_pairs(load_config(task="crouch")) == 0
 
 
 def make_scene_model_pairs(config) -> int:
@@ -151,15 +153,15 @@ def test_no_shipped_task_keys_anything_on_a_skeletons_name():
         assert load_config(task=task, skeleton="adult-female").poses == load_config(task=task).poses
 
 
-def test_the_default_crouch_is_kept_where_it_fits_the_body_and_found_where_it_does_not():
+def test_the_crouch_is_kept_where_it_fits_the_body_and_found_where_it_does_not():
     """The hand-set crouch rests with heels and hands down on the male (the paper's default
     experiment, unchanged); the female's shorter arms leave her hands up and she rolls
     back, so her crouch is found for her, and says why."""
-    male = make_scene(load_config())
+    male = make_scene(load_config(task="crouch"))
     assert male.found_start is None
-    female = make_scene(load_config(skeleton="adult-female"))
+    female = make_scene(load_config(task="crouch", skeleton="adult-female"))
     assert "does not rest" in female.found_start["given_pose_rejected"]
-    tol = load_config().fitness.ground_tolerance
+    tol = load_config(task="crouch").fitness.ground_tolerance
     assert set(female.found_start["contacts_m"]) == {"heels", "hands"}
     assert max(female.found_start["contacts_m"].values()) <= tol
 
@@ -205,7 +207,7 @@ def test_a_second_burst_has_its_own_genes_acting_on_its_own_steps():
     from skelevo.config import with_overrides
 
     two_bursts = {"forces": {"extra_bursts": [1.5], "burst_scales": [1.35, 1.0]}}
-    config = with_overrides(load_config(), two_bursts, "test")
+    config = with_overrides(load_config(task="crouch"), two_bursts, "test")
     plan = make_plan(load_skeleton(), config.forces, config.physics.timestep)
     n_active = len(config.forces.active_bones)
     assert plan.size == 2 * n_active and plan.steps.shape == (2, config.forces.chi)
@@ -223,7 +225,7 @@ def test_the_bone_screen_keeps_at_most_the_asked_number_of_bones_left_and_right_
     from skelevo.config import with_overrides
 
     config = with_overrides(
-        load_config(), {"forces": {"active_bones": "auto", "auto_keep": 4, "screen_vectors": 10}}, "t"
+        load_config(task="crouch"), {"forces": {"active_bones": "auto", "auto_keep": 4, "screen_vectors": 10}}, "t"
     )
     with pytest.raises(ConfigError, match="resolved by skelevo.bone_screen"):
         make_plan(load_skeleton(), config.forces, config.physics.timestep)
@@ -236,7 +238,7 @@ def test_the_bone_screen_keeps_at_most_the_asked_number_of_bones_left_and_right_
 
 def test_an_auto_bones_run_records_what_the_screen_chose_and_spent(tmp_path):
     config = tmp_path / "small-screen.toml"
-    config.write_text("[forces]\nscreen_vectors = 10\n")
+    config.write_text('task = "crouch"\n[forces]\nscreen_vectors = 10\n')
     out = tmp_path / "run"
     argv = ["run", "--auto-bones", "--config", str(config), "--max-iterations", "1", "--out", str(out)]
     main([*argv, "--threads", "2", "--no-render", "--no-export"])

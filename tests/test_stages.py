@@ -76,7 +76,7 @@ def test_what_the_user_sets_applies_to_every_stage_over_what_a_stage_sets():
 
 
 def test_a_task_without_stages_reads_and_dumps_as_before():
-    config = load_config()
+    config = load_config(task="crouch")
     assert config.stages == [] and "stages" not in config.model_dump()
     assert config.model_dump()["start"] == {"posture": "crouch", "seat": False, "keep_given": True}
 
@@ -158,7 +158,7 @@ def test_prones_stand_has_the_default_boxes_mirrored_front_to_back_as_its_body_f
     that way as the defaults reach toward -x."""
     config = load_config(task="prone")
     stand = stage_config(config, stage_index(config, "stand")).fitness
-    default = load_config().fitness
+    default = load_config(task="crouch").fitness
     for box in ("feet_box", "hips_box", "head_box"):
         mirrored, given = getattr(stand, box), getattr(default, box)
         assert mirrored.x == (-given.x[1], -given.x[0]) and mirrored.y == given.y, box
@@ -419,11 +419,11 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
     assert [(copy / name).read_bytes() for name in ("run.mp4", "filmstrip.png")] == alone
 
 
-def test_the_default_experiment_runs_as_before_stages_existed(tmp_path):
-    # Seed 0 of the default experiment, measured on this code before the stages were
-    # added: every skeleton stands after 7 iterations and 21 evaluations.
+def test_the_crouch_runs_as_the_default_experiment_did_before_stages_existed(tmp_path):
+    # Seed 0 of the crouch, the default experiment until floor-sit, measured on this code
+    # before the stages were added: every skeleton stands after 7 iterations and 21 evaluations.
     out = tmp_path / "default"
-    assert main(["run", "--seed", "0", "--threads", "1", "--out", str(out), *AFTER_RUN_OFF]) == 0
+    assert main(["run", "--task", "crouch", "--seed", "0", "--threads", "1", "--out", str(out), *AFTER_RUN_OFF]) == 0
     record = json.loads((out / "result.json").read_text())
     assert (record["iterations"], record["evaluations"]) == (7, 21)
     assert "stages" not in record and "stages" not in record["config"]
@@ -464,3 +464,28 @@ def test_a_stage_goal_scores_the_distance_to_each_region_and_the_height_of_each_
     assert crouch_goal.reader.floor_gaps("feet").max() == pytest.approx(0, abs=1e-6)  # flat feet touch
     tol = stage_config(config, 1).fitness.ground_tolerance
     assert contacts[0] == pytest.approx(hands - tol)  # only the hands hanging at the sides count
+
+
+def test_a_staged_run_keeps_each_stages_motions_so_its_exports_simulate_nothing_again(tmp_path, monkeypatch):
+    import shutil
+
+    from skelevo import motion
+
+    simulated = []  # genomes simulated again after the evolution, per batch
+    evaluate_batch = motion.evaluate
+
+    def counted(simulator, goal, genomes, keep_trajectory=False):
+        simulated.append(len(genomes))
+        return evaluate_batch(simulator, goal, genomes, keep_trajectory=keep_trajectory)
+
+    monkeypatch.setattr(motion, "evaluate", counted)
+    config = skelevo.load_config(task="supine", seed=0, threads=1, population=6, max_iterations=4)
+    run = skelevo.run(config, out=tmp_path / "run", render=False)
+    assert len(run.record.stages) >= 2 and sum(simulated) == 0  # every stage's motions were kept
+    alone = shutil.copytree(run.directory, tmp_path / "alone")
+    for name in ("best.bvh", "best.glb"):
+        (alone / name).unlink()
+    skelevo.export(alone)  # simulated afresh from the run directory
+    assert sum(simulated) > 0
+    for name in ("best.bvh", "best.glb"):
+        assert (alone / name).read_bytes() == (run.directory / name).read_bytes(), name

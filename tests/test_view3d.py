@@ -27,7 +27,7 @@ def run_dir(tmp_path_factory):
     first, so its population is red, green and blue); no video: the view needs none."""
     require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
     out = tmp_path_factory.mktemp("view3d") / "run"
-    base = ["--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     return out
 
@@ -163,7 +163,7 @@ def test_each_skeleton_of_an_iteration_sits_in_its_place_and_moves_as_simulated(
 def test_without_three_js_the_report_has_everything_else_and_says_how_to_get_it_in_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(view3d, "BUNDLE", tmp_path / "missing.js")  # as on a machine without npm
     out = tmp_path / "run"
-    base = ["--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render"]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     page = (out / "report.html").read_text()
     lines = [line for line in page.splitlines() if "three.js" in line]
@@ -181,7 +181,7 @@ def test_a_long_run_offers_eight_iterations_from_the_first_to_the_last():
 
 def test_a_run_without_exports_gets_no_population_glbs_and_a_line_saying_how_to_export(tmp_path):
     out = tmp_path / "run"
-    base = ["--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render", "--no-export"]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "1", "--threads", "2", "--no-render", "--no-export"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     page = (out / "report.html").read_text()
     assert "No 3D view" in page and "skelevo export RUN_DIR" in page and "skelevo-3d-data" not in page

@@ -470,7 +470,7 @@ class Config(_Section):
     seed: Annotated[int, Field(ge=0)] = 0
     skeleton: str = "adult-male"
     """A shipped skeleton name or a path to a .skeleton.toml file."""
-    task: str = "crouch"
+    task: str = "floor-sit"
     """A shipped task name or a path to a .task.toml file; its sections are applied under
     this file's (see skelevo.tasks)."""
     threads: Annotated[int, Field(ge=0, le=1024)] = 0

@@ -284,10 +284,9 @@ def run(
         config, screen = (config, None) if config.stages else screen_bones(config, say)
         directory = Path(out) if out is not None else default_directory(config)
         resuming = rundir.choose(directory, config, force)
-    kept = None
     options = {"address": address, "workers": workers, "batch_size": batch_size}
     if config.stages:
-        _evolve_stages_in(directory, config, resuming, source, backend, options, say, on_iteration)
+        kept = _evolve_stages_in(directory, config, resuming, source, backend, options, say, on_iteration)
     else:
         kept = _evolve_in(directory, config, resuming, screen, source, backend, options, say, on_iteration)
     done = RunRecord.load(directory)
@@ -325,10 +324,10 @@ def _evolve_in(
     options: dict,
     say: Say,
     on_iteration: Callable[[IterationRecord], None] | None,
-) -> dict | None:
+) -> dict:
     """Evolves in the run directory, checkpointing each iteration, and writes
-    result.json. Returns the motions of the genomes it simulated (``Evaluator.keep_motions``;
-    None from a backend that keeps none, Ray's)."""
+    result.json. Returns the motions of the genomes it simulated (``Evaluator.keep_motions``),
+    as {None: motions}; {} from a backend that keeps none, Ray's."""
     from skelevo import rundir
     from skelevo.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint, saved_iteration
     from skelevo.evaluator import Evaluator
@@ -408,7 +407,7 @@ def _evolve_in(
         _add_polish(record, polished, scene, config.threads)
     _add_realism(record, scene, result, config.threads)
     write_json(out / "result.json", record)
-    return evaluator.motions if keeping else None
+    return {None: evaluator.motions} if keeping else {}
 
 
 def _add_polish(record: dict, polished, scene, threads: int) -> None:
@@ -480,9 +479,10 @@ def _evolve_stages_in(
     options: dict,
     say: Say,
     on_iteration: Callable[[IterationRecord], None] | None,
-) -> None:
+) -> dict:
     """Runs a staged config's stages in the run directory (``skelevo.stages``: each stage
-    checkpointed after every iteration, on ``backend``) and writes result.json."""
+    checkpointed after every iteration, on ``backend``) and writes result.json. Returns
+    the motions each stage's evaluations kept, by stage (0-based; none from Ray)."""
     from contextlib import nullcontext
 
     from skelevo import rundir
@@ -511,7 +511,7 @@ def _evolve_stages_in(
         cluster = nullcontext()
     with rundir.interrupts_as_keyboard_interrupt(), cluster:
         try:
-            runs = run_stages(config, out, resuming, on_row=tell, on_message=say, open_backend=open_stage)
+            runs = run_stages(config, out, resuming, on_row=tell, on_message=say, open_backend=open_stage, keep=True)
         except KeyboardInterrupt:
             raise RunInterrupted(out, saved_stage(out)[1]) from None
     machine = {**machine_info(), "backend": backend, **{k: v for k, v in options.items() if v is not None}}
@@ -527,6 +527,7 @@ def _evolve_stages_in(
         getup = measure_getup(handed_over(runs))
         record["best"]["getup"] = None if getup is None else getup.to_json()
     write_json(out / "result.json", record)
+    return {k: run.kept for k, run in enumerate(runs) if run.kept is not None}
 
 
 def _add_realism(record: dict, scene, result: EvolutionResult, threads: int) -> None:

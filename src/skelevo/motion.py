@@ -301,12 +301,14 @@ class RunSimulations:
     what the video (``replay_run``) and the 3D view's population glbs (``replay_pairs``)
     of one ``skelevo run`` share, rather than simulating the run twice."""
 
-    def __init__(self, run_dir: Path, threads: int | None = None, kept: dict[bytes, KeptMotion] | None = None):
+    def __init__(
+        self, run_dir: Path, threads: int | None = None, kept: dict[int | None, dict[bytes, KeptMotion]] | None = None
+    ):
         """threads: native threads of the simulations (None: the run config's). kept: the
-        motions that the evolution of a run without stages kept (``Evaluator.keep_motions``),
-        so that only the genomes it did not keep (those of a resumed run's earlier
-        iterations) are simulated."""
-        self.run_dir, self.threads, self.kept = Path(run_dir), threads, kept
+        motions the evolution kept (``Evaluator.keep_motions``), by stage (0-based; None for
+        a run without stages), so that only the genomes it did not keep (those of a resumed
+        run's earlier iterations, a Ray run's) are simulated."""
+        self.run_dir, self.threads, self.kept = Path(run_dir), threads, kept or {}
         self._runs: dict[int | None, SimulatedRun] = {}
 
     def of(self, stage: int | None = None) -> SimulatedRun:
@@ -315,8 +317,7 @@ class RunSimulations:
         record = RunRecord.load(self.run_dir)
         k = record.stage_index(stage)
         if k not in self._runs:
-            kept = None if record.stages else self.kept
-            self._runs[k] = simulate_run(self.run_dir, self.threads, stage=k, kept=kept)
+            self._runs[k] = simulate_run(self.run_dir, self.threads, stage=k, kept=self.kept.get(k))
         return self._runs[k]
 
 
@@ -348,5 +349,29 @@ def _rise_frames(scene: Scene, rise: np.ndarray, settled: bool, fps: float) -> n
     qpos = _until_finite(qpos)
     still = int(np.ceil(scene.config.physics.static_time / h)) if settled else 1
     rest = max(0, len(qpos) - still)
-    steps = np.round(np.arange(0.0, rest * h + 1e-9, 1.0 / fps) / h).astype(int)
+    steps = np.minimum(np.round(clip_times(rest * h, fps) / h).astype(int), len(qpos) - 1)
     return np.vstack([qpos[steps], qpos[-1:]])
+
+
+# A video's iteration plays in real time for its first REAL_TIME_S, then TIME_LAPSE times
+# faster until its slowest skeleton rests: the rises, throws and falls happen in the first
+# seconds, and what follows is bodies creeping to rest, which set the clip's length (one
+# slow skeleton held a floor-sit crouch iteration for 20 s). docs/benchmarks.md, "time-lapse".
+REAL_TIME_S = 5.0
+TIME_LAPSE = 4
+
+
+def clip_times(duration: float, fps: float) -> np.ndarray:
+    """Returns the times (s) of a video clip's frames over a motion of ``duration`` s:
+    every 1/fps s up to REAL_TIME_S, then every TIME_LAPSE/fps s (frames from
+    ``time_lapse_from(fps)`` on)."""
+    real = np.arange(0.0, min(duration, REAL_TIME_S) + 1e-9, 1.0 / fps)
+    if duration <= REAL_TIME_S:
+        return real
+    fast = np.arange(real[-1] + TIME_LAPSE / fps, duration + 1e-9, TIME_LAPSE / fps)
+    return np.concatenate([real, fast])
+
+
+def time_lapse_from(fps: float) -> int:
+    """Returns the first frame (0-based) of a clip that plays TIME_LAPSE times faster."""
+    return int(np.floor(REAL_TIME_S * fps + 1e-9)) + 1

@@ -39,7 +39,7 @@ import numpy as np
 
 from skelevo.errors import ConfigError
 from skelevo.fitness import Goal
-from skelevo.motion import RunMotions, RunSimulations, replay_run, run_config
+from skelevo.motion import TIME_LAPSE, RunMotions, RunSimulations, replay_run, run_config, time_lapse_from
 from skelevo.record import IterationRecord, RunRecord
 from skelevo.results import write_atomic
 
@@ -257,10 +257,13 @@ def _font(size: int):  # loading a font costs more than drawing a frame's text
     return ImageFont.load_default(size=size)
 
 
-def label_texts(row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None) -> list:
+def label_texts(
+    row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None, fast: bool = False
+) -> list:
     """Returns the texts of a picture of one iteration (the iteration, and the stage's name
-    in a staged run; how many stand; a legend of the colours; each skeleton's number under
-    it) as (position (x, y) px, text, font, RGB) in drawing order."""
+    in a staged run, and "4x" while the clip plays faster, ``motion.clip_times``; how many
+    stand; a legend of the colours; each skeleton's number under it) as (position (x, y)
+    px, text, font, RGB) in drawing order."""
     from PIL import Image, ImageDraw
 
     measure = ImageDraw.Draw(Image.new("L", (1, 1)))  # text widths only
@@ -273,6 +276,8 @@ def label_texts(row: IterationRecord, iterations: int, width: int, height: int, 
     label = (
         f"iteration {row.iteration} of {iterations}" if stage is None else f"{stage}: {row.iteration} of {iterations}"
     )
+    if fast:
+        label += f"  {TIME_LAPSE}x"
     reached = f"standing {standing}/{n}" if stage is None else f"at goal {standing}/{n}"
     texts = [((margin, margin // 2), label, font, ink), ((width // 3, margin // 2), reached, font, ink)]
     x = width - margin
@@ -288,14 +293,16 @@ def label_texts(row: IterationRecord, iterations: int, width: int, height: int, 
     return texts
 
 
-def annotate(picture: np.ndarray, row: IterationRecord, iterations: int, stage: str | None = None) -> np.ndarray:
+def annotate(
+    picture: np.ndarray, row: IterationRecord, iterations: int, stage: str | None = None, fast: bool = False
+) -> np.ndarray:
     """Returns the picture (height x width x 3 uint8) with the texts of its iteration (of
     stage ``stage``), drawn by Pillow's ImageDraw.text: the reference that Labels is tested against."""
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(picture)
     draw = ImageDraw.Draw(image)
-    for xy, text, font, rgb in label_texts(row, iterations, picture.shape[1], picture.shape[0], stage):
+    for xy, text, font, rgb in label_texts(row, iterations, picture.shape[1], picture.shape[0], stage, fast):
         draw.text(xy, text, fill=rgb, font=font)
     return np.asarray(image)
 
@@ -308,11 +315,13 @@ class Labels:
     every frame of an iteration. Here each mask is made once (drawn in white on black) and
     filled through per frame: the same fill with the same mask, so the same pixels."""
 
-    def __init__(self, row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None):
+    def __init__(
+        self, row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None, fast=False
+    ):
         from PIL import Image, ImageDraw
 
         self._fills = []
-        for xy, text, font, rgb in label_texts(row, iterations, width, height, stage):
+        for xy, text, font, rgb in label_texts(row, iterations, width, height, stage, fast):
             coverage = Image.new("L", (width, height))
             ImageDraw.Draw(coverage).text(xy, text, fill=255, font=font)
             box = coverage.getbbox()
@@ -339,10 +348,11 @@ class _Part:
     motions: list[np.ndarray]
     motion_of: np.ndarray
     stage: str | None  # the stage's name in a staged run
+    fps: float  # of the motions' frames
 
     @classmethod
     def of(cls, run: RunMotions, stage: str | None) -> _Part:
-        return cls(run.scene.model, run.goal, run.history, run.motions, run.motion_of, stage)
+        return cls(run.scene.model, run.goal, run.history, run.motions, run.motion_of, stage, run.fps)
 
 
 class _Painter:
@@ -352,7 +362,7 @@ class _Painter:
     def __init__(self, parts: list[_Part], width: int):
         self.parts, self.width = parts, width
         self._part, self.renderer = None, None
-        self._labels: dict[tuple[int, int], Labels] = {}
+        self._labels: dict[tuple[int, int, bool], Labels] = {}
 
     def picture(self, p: int, i: int, f: int) -> bytes:
         """Returns frame f (0-based) of iteration i's rise in part p as raw RGB bytes (height x width x 3)."""
@@ -361,12 +371,15 @@ class _Painter:
             self.close()
             self._part, self.renderer = p, RowRenderer(part.model, part.goal, part.motion_of.shape[1], self.width)
         renderer = self.renderer
-        if (p, i) not in self._labels:
-            row = part.history[i]
-            self._labels[p, i] = Labels(row, len(part.history), renderer.width, renderer.height, part.stage)
         motions = [part.motions[m] for m in part.motion_of[i]]
+        # Played faster from time_lapse_from on; the last frame, the final poses (held, and
+        # the film strip's row), is a still.
+        fast = time_lapse_from(part.fps) <= f < max(len(m) for m in motions) - 1
+        if (p, i, fast) not in self._labels:
+            row = part.history[i]
+            self._labels[p, i, fast] = Labels(row, len(part.history), renderer.width, renderer.height, part.stage, fast)
         qpos = np.array([m[min(f, len(m) - 1)] for m in motions])
-        return self._labels[p, i].draw(renderer.render(qpos, colours(part.history[i])))
+        return self._labels[p, i, fast].draw(renderer.render(qpos, colours(part.history[i])))
 
     def close(self) -> None:
         if self.renderer is not None:

@@ -36,7 +36,7 @@ from skelevo import rundir
 from skelevo.checkpoint import load_checkpoint, save_checkpoint, saved_iteration
 from skelevo.config import Config, PoseConfig, line_of, stage_config
 from skelevo.errors import ConfigError
-from skelevo.evaluator import Backend, Evaluator
+from skelevo.evaluator import Backend, Evaluator, KeptMotion
 from skelevo.evolution import EvolutionResult, evolve, replay
 from skelevo.initial_pose import checked_pose, key_pose
 from skelevo.model import build_model
@@ -190,6 +190,7 @@ class StageRun:
     scene: Scene  # where it ran: its start, key pose and goal
     bone_screen: dict | None = None  # what its screen chose and spent (active_bones "auto")
     polished: PolishResult | None = None  # of the last stage, with evolution.polish
+    kept: dict[bytes, KeptMotion] | None = None  # with keep: the motions its evaluations kept
 
     @property
     def best(self) -> np.ndarray:
@@ -222,13 +223,15 @@ def run_stages(
     on_row: Callable[[Iteration], None] = _quiet,
     on_message: Callable[[str], None] = _quiet,
     open_backend: Callable[[Config, StageStart | None], Backend] | None = None,
+    keep: bool = False,
 ) -> list[StageRun]:
     """Runs (or resumes) the stages of a staged config in ``out``; returns the stages run,
     up to the first that did not succeed. on_message gets the line opening each stage
     (``stage_header``) and the lines of its bone screen and polish, on_row each row of its
     iteration table (those replayed from its checkpoint included, so each stage's table
     starts at iteration 1). open_backend(stage config, start): a stage's evaluator
-    (default: ``threads_backend(threads)``). KeyboardInterrupt passes through after the
+    (default: ``threads_backend(threads)``). keep: each stage keeps the motions its
+    evaluations simulated (``StageRun.kept``; not on Ray). KeyboardInterrupt passes through after the
     last checkpoint is written. out None: nothing is written (a benchmark's run)."""
     configs = check_stages(config)
     open_backend = open_backend or threads_backend(threads)
@@ -237,7 +240,7 @@ def run_stages(
     for k, stage_cfg in enumerate(configs):
         on_message(stage_header(k, len(configs), config.stages[k].name))
         stage_cfg, screen = _stage_bones(config, k, stage_cfg, start, out, resuming, on_message)
-        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, open_backend, on_row, on_message)
+        run, start = _run_stage(config, k, stage_cfg, start, out, resuming, open_backend, keep, on_row, on_message)
         run.bone_screen = screen
         runs.append(run)
         if not run.result.success:
@@ -282,6 +285,7 @@ def _run_stage(
     out: Path | None,
     resuming: bool,
     open_backend: Callable[[Config, StageStart | None], Backend],
+    keep: bool,
     on_row: Callable[[Iteration], None],
     on_message: Callable[[str], None],
 ) -> tuple[StageRun, StageStart | None]:
@@ -290,6 +294,9 @@ def _run_stage(
     started = time.perf_counter()
     with open_backend(stage_cfg, start) as evaluator:
         scene = evaluator.scene
+        keeping = keep and isinstance(evaluator, Evaluator)  # Ray's evaluators keep no motions
+        if keeping:
+            evaluator.keep_motions()
         if out is not None and k == 0:  # made only now: a start or bones that fail leave nothing
             rundir.make_dir(out)
             rundir.start(out, config, scene.seated_state, resuming, scene.found_start)
@@ -317,6 +324,8 @@ def _run_stage(
         last = k + 1 == len(config.stages)
         following = next_start(evaluator, result) if result.success and not last else None
         polished = None
+        if keeping:
+            evaluator.keep_motions(False)  # the polish's genomes are no member of the iterations
         if last and result.success and stage_cfg.evolution.polish:
             polished = polish_run(evaluator, scene.plan, stage_cfg, result)
             on_message(polish_line(result, polished))
@@ -330,6 +339,7 @@ def _run_stage(
         spent["simulated_steps"],
         scene,
         polished=polished,
+        kept=evaluator.motions if keeping else None,
     )
     return run, following
 
