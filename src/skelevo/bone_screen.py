@@ -71,3 +71,13 @@ def with_screened_bones(
     chosen, correlation, spent = screen_bones(config, rng, start)
     forces = config.forces.model_copy(update={"active_bones": chosen})
     return config.model_copy(update={"forces": forces}), correlation, spent
+
+
+def screened_record(config: Config, correlation: np.ndarray, spent: int) -> dict:
+    """Returns what a screen chose and spent, as bone_screen.json and result.json record it
+    (part of the run's cost)."""
+    return {
+        "evaluations": spent,
+        "active_bones": list(config.forces.active_bones),
+        "correlation_with_minus_psi": correlation.tolist(),  # per bone 1..n, Spearman
+    }

@@ -111,14 +111,10 @@ def screened(stage_cfg: Config, start: StageStart | None, seed: int, k: int) -> 
     says "auto" (generator [seed, 1, k]), and the screen's record (None: bones listed)."""
     if stage_cfg.forces.active_bones != "auto":
         return stage_cfg, None
-    from skelevo.bone_screen import with_screened_bones
+    from skelevo.bone_screen import screened_record, with_screened_bones
 
     chosen, correlation, spent = with_screened_bones(stage_cfg, np.random.default_rng([seed, 1, k]), start)
-    return chosen, {
-        "evaluations": spent,
-        "active_bones": list(chosen.forces.active_bones),
-        "correlation_with_minus_psi": correlation.tolist(),  # per bone 1..n, Spearman
-    }
+    return chosen, screened_record(chosen, correlation, spent)
 
 
 def stage_key_pose(config: Config, k: int) -> PoseConfig:
