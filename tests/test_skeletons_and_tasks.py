@@ -115,13 +115,16 @@ def test_the_shipped_tasks_are_listed_and_the_default_is_the_crouch(capsys):
     assert seated.start.posture == "floor-sit" and seated.start.contacts == ["buttocks", "heels", "hands"]
 
 
-def test_the_floor_sit_has_solid_bodies_and_the_papers_default_does_not():
-    config = load_config(task="floor-sit")
-    assert config.physics.self_collision
-    assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
-    assert make_scene_model_pairs(config) > 100
-    for task in ("crouch", "chair", "supine", "prone"):  # supine and prone: their crouch stage fails with it
-        assert not load_config(task=task).physics.self_collision
+def test_every_shipped_task_but_the_papers_default_has_solid_bodies():
+    # floor-sit, supine, prone and chair: the bones collide with each other; the paper's
+    # crouch keeps them off (its shipped start presses the chest into the thighs), so its
+    # figures hold to the bit (docs/method.md, "Solid bodies").
+    for task in ("floor-sit", "supine", "prone", "chair"):
+        config = load_config(task=task)
+        assert config.physics.self_collision, task
+        assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
+        assert make_scene_model_pairs(config) > 100, task
+    assert not load_config(task="crouch").physics.self_collision
     assert make_scene_model_pairs(load_config()) == 0
 
 

@@ -157,10 +157,9 @@ class PhysicsConfig(_Section):
     self_collision: bool = False
     """If true, the bones collide with each other, not only with the floor and props:
     every pair of bones not joined by a joint, except those a box-and-capsule body cannot
-    keep apart (``model.self_collision_pairs``). On in the task floor-sit; off by default
-    (the paper's crouch, whose shipped start presses the chest into the thighs) and in
-    supine and prone, whose stand fails more often with it (docs/method.md, "Solid
-    bodies")."""
+    keep apart (``model.self_collision_pairs``). On in the tasks floor-sit, supine, prone
+    and chair; off by default (the paper's crouch, whose shipped start presses the chest
+    into the thighs: its figures hold to the bit) (docs/method.md, "Solid bodies")."""
 
 
 class ToneConfig(_Section):
