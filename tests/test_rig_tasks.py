@@ -138,24 +138,26 @@ def _rolled(skeleton, task, genome):
         return bool(fitness.standing[0]), float(data.xmat[model.body("Spine3").id].reshape(3, 3)[2, 0])
 
 
-def test_a_rig_stops_on_its_side_with_its_arms_down_and_rolls_onto_its_back_with_them_overhead(tmp_path):
+def test_a_rig_rolls_onto_its_back_with_its_arms_overhead_and_stalls_with_them_at_its_sides(tmp_path):
     skeleton = tmp_path / "mixamo.skeleton.toml"
     skeleton.write_text(import_rig(MIXAMO)[0])
 
-    # The shipped roll, the arms held at the sides: it stops on its side, tipped toward its
-    # face (its lower arm and hip, behind its centre of mass, hold it there).
-    reached, facing = _rolled(str(skeleton), "prone", MIXAMO_ROLL)
-    assert not reached and -0.7 < facing < 0.0
-
-    # The same pushes with both shoulders flexed 170 degrees in the roll's key pose (not
-    # shipped: adult-male's prone stands in 17 of 20 seeds with it): the arms swing overhead
-    # as it turns, and it lands on its back, heels down, within the roll's rise and
-    # foot-lift limits (the roll's goal, fitness 0).
+    # The shipped roll: both shoulders flexed 170 degrees in the roll's key pose, the bones
+    # colliding with each other. The arms swing overhead as it turns, and it lands on its
+    # back, heels down, within the roll's rise and foot-lift limits (the roll's goal).
     shipped = (ROOT / "src" / "skelevo" / "data" / "tasks" / "prone.task.toml").read_text()
-    key = "key_pose = { joints = {} }  # the tone holds the body straight while it rolls"
-    assert key in shipped
     overhead = "key_pose = { joints = { L-Shoulder = [170.0, 0.0, 0.0], R-Shoulder = [170.0, 0.0, 0.0] } }"
-    task = tmp_path / "arms-overhead.task.toml"
-    task.write_text(shipped.replace(key, overhead))
-    reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
+    solid = "self_collision = true\n"
+    assert overhead in shipped and shipped.count(solid) == 1
+    reached, facing = _rolled(str(skeleton), "prone", MIXAMO_ROLL)
     assert reached and facing > 0.95
+
+    # The same pushes with the arms at the sides (prone's roll before solid bodies). Without
+    # solid bodies it stops on its side, tipped toward its face (its lower arm and hip,
+    # behind its centre of mass, hold it there); with them it stays face down.
+    sides = shipped.replace(overhead, "key_pose = { joints = {} }")
+    for collide, (low, high) in ((False, (-0.7, 0.0)), (True, (-1.0, -0.9))):
+        task = tmp_path / f"arms-at-sides-{collide}.task.toml"
+        task.write_text(sides.replace(solid, f"self_collision = {str(collide).lower()}\n"))
+        reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
+        assert not reached and low < facing < high, (collide, facing)
