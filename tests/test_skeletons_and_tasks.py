@@ -117,13 +117,16 @@ def test_the_shipped_tasks_are_listed_and_the_default_is_the_papers_seat_on_the_
     assert crouch.start.posture == "crouch" and crouch.start.keep_given  # hand-set where it fits, else found
 
 
-def test_the_default_floor_sit_has_solid_bodies_and_the_crouch_does_not():
-    config = load_config(task="floor-sit")
-    assert config.physics.self_collision
-    assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
-    assert make_scene_model_pairs(config) > 100
-    for task in ("crouch", "chair", "supine", "prone"):  # supine and prone: their crouch stage fails with it
-        assert not load_config(task=task).physics.self_collision
+def test_every_shipped_task_but_the_crouch_has_solid_bodies():
+    # floor-sit (the default), supine, prone and chair: the bones collide with each other;
+    # the crouch keeps them off (its shipped start presses the chest into the thighs), so its
+    # figures hold to the bit (docs/method.md, "Solid bodies").
+    for task in ("floor-sit", "supine", "prone", "chair"):
+        config = load_config(task=task)
+        assert config.physics.self_collision, task
+        assert parse_config(tomllib.loads(config.to_toml())).physics.self_collision  # as a run directory keeps it
+        assert make_scene_model_pairs(config) > 100, task
+    assert not load_config(task="crouch").physics.self_collision
     assert make_scene_model_pairs(load_config(task="crouch")) == 0
 
 
