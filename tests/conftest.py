@@ -63,3 +63,20 @@ def ray_cluster():
 
     with connection(None, cpus=2) as ray:
         yield ray
+
+
+@pytest.fixture
+def simulated(monkeypatch):
+    """The number of genomes of each batch that skelevo.motion simulates (to replay a run's
+    motions) from now on: empty while it takes them from what the evolution kept."""
+    from skelevo import motion
+
+    batches = []
+    evaluate = motion.evaluate
+
+    def counted(simulator, goal, genomes, keep_trajectory=False):
+        batches.append(len(genomes))
+        return evaluate(simulator, goal, genomes, keep_trajectory=keep_trajectory)
+
+    monkeypatch.setattr(motion, "evaluate", counted)
+    return batches

@@ -9,6 +9,14 @@ from skelevo import bench
 from skelevo.cli import main
 
 
+def _plain_run(tmp_path, seed: int) -> dict:
+    """Returns result.json of `skelevo run` of the crouch with this seed, one thread, nothing after the run."""
+    run_dir = tmp_path / "plain"
+    argv = ["run", "--task", "crouch", "--seed", str(seed), "--threads", "1", "--no-render", "--no-export"]
+    main([*argv, "--out", str(run_dir)])
+    return json.loads((run_dir / "result.json").read_text())
+
+
 def _bench(tmp_path, capsys, *argv):
     out = tmp_path / "bench.json"
     status = main(["bench", *argv, "--threads", "2", "--out", str(out)])
@@ -30,23 +38,7 @@ def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(
     assert record["machine"]["cores"] >= 1 and record["commit"]
     assert record["command"].startswith("skelevo bench reproduce --task crouch --seeds 0:2")
 
-    run_dir = tmp_path / "plain"
-    main(
-        [
-            "run",
-            "--task",
-            "crouch",
-            "--seed",
-            "1",
-            "--threads",
-            "1",
-            "--no-render",
-            "--no-export",
-            "--out",
-            str(run_dir),
-        ]
-    )
-    plain = json.loads((run_dir / "result.json").read_text())
+    plain = _plain_run(tmp_path, seed=1)
     assert (plain["iterations"], plain["evaluations"]) == (
         res["per_run"][1]["iterations"],
         res["per_run"][1]["evaluations"],
@@ -96,23 +88,7 @@ def test_realism_measures_the_best_motion_of_each_run_as_the_run_records_it(tmp_
     record, table, markdown = _bench(tmp_path, capsys, "realism", "--task", "crouch", "--seeds", "0:1")
     res = record["results"]
     [one] = res["per_run"]
-    run_dir = tmp_path / "plain"
-    main(
-        [
-            "run",
-            "--task",
-            "crouch",
-            "--seed",
-            "0",
-            "--threads",
-            "1",
-            "--no-render",
-            "--no-export",
-            "--out",
-            str(run_dir),
-        ]
-    )
-    plain = json.loads((run_dir / "result.json").read_text())
+    plain = _plain_run(tmp_path, seed=0)
     assert one["realism"] == plain["best"]["realism"]
     assert res["summary"]["rise_duration_s"]["median"] == one["realism"]["rise_duration_s"]
     assert "people" in markdown and markdown == table == record["markdown"]

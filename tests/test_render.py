@@ -12,7 +12,7 @@ from conftest import require_gl, require_tool
 from mp4 import read_mp4
 from PIL import Image
 
-from skelevo import motion, view3d
+from skelevo import view3d
 from skelevo.cli import main
 from skelevo.motion import replay_run
 from skelevo.record import RunRecord
@@ -254,17 +254,9 @@ def test_a_rendering_process_that_fails_says_why_and_leaves_the_run_directory_as
 
 
 def test_skelevo_run_simulates_nothing_again_for_its_exports_video_and_3d_view_and_writes_what_each_writes_alone(
-    tmp_path, monkeypatch
+    tmp_path, simulated
 ):
     require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
-    simulated = []  # genomes simulated again after the evolution, per batch
-    evaluate = motion.evaluate
-
-    def counted(simulator, goal, genomes, keep_trajectory=False):
-        simulated.append(len(genomes))
-        return evaluate(simulator, goal, genomes, keep_trajectory=keep_trajectory)
-
-    monkeypatch.setattr(motion, "evaluate", counted)
     out = tmp_path / "run"
     assert main(
         ["run", "--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]

@@ -466,19 +466,9 @@ def test_a_stage_goal_scores_the_distance_to_each_region_and_the_height_of_each_
     assert contacts[0] == pytest.approx(hands - tol)  # only the hands hanging at the sides count
 
 
-def test_a_staged_run_keeps_each_stages_motions_so_its_exports_simulate_nothing_again(tmp_path, monkeypatch):
+def test_a_staged_run_keeps_each_stages_motions_so_its_exports_simulate_nothing_again(tmp_path, simulated):
     import shutil
 
-    from skelevo import motion
-
-    simulated = []  # genomes simulated again after the evolution, per batch
-    evaluate_batch = motion.evaluate
-
-    def counted(simulator, goal, genomes, keep_trajectory=False):
-        simulated.append(len(genomes))
-        return evaluate_batch(simulator, goal, genomes, keep_trajectory=keep_trajectory)
-
-    monkeypatch.setattr(motion, "evaluate", counted)
     config = skelevo.load_config(task="supine", seed=0, threads=1, population=6, max_iterations=4)
     run = skelevo.run(config, out=tmp_path / "run", render=False)
     assert len(run.record.stages) >= 2 and sum(simulated) == 0  # every stage's motions were kept

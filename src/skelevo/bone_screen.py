@@ -73,10 +73,14 @@ def with_screened_bones(
     return config.model_copy(update={"forces": forces}), correlation, spent
 
 
-def screened_record(config: Config, correlation: np.ndarray, spent: int) -> dict:
-    """Returns what a screen chose and spent, as bone_screen.json and result.json record it
-    (part of the run's cost)."""
-    return {
+def screen(config: Config, rng: np.random.Generator, start: StageStart | None = None) -> tuple[Config, dict | None]:
+    """Returns the config with its bones chosen by the screen when it says "auto", and what
+    the screen chose and spent, as bone_screen.json and result.json record it (part of the
+    run's cost; None when the config lists its bones)."""
+    if config.forces.active_bones != "auto":
+        return config, None
+    config, correlation, spent = with_screened_bones(config, rng, start)
+    return config, {
         "evaluations": spent,
         "active_bones": list(config.forces.active_bones),
         "correlation_with_minus_psi": correlation.tolist(),  # per bone 1..n, Spearman

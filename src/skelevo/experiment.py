@@ -114,11 +114,11 @@ def screen_bones(config: Config, on_message: Say = _quiet) -> tuple[Config, dict
     (None when the config lists its bones)."""
     if config.forces.active_bones != "auto":
         return config, None
-    from skelevo.bone_screen import screened_record, with_screened_bones
+    from skelevo.bone_screen import screen
 
-    config, correlation, spent = with_screened_bones(config, np.random.default_rng([config.seed, 1]))
-    on_message(f"bone screen: {spent} evaluations chose active bones {config.forces.active_bones}")
-    return config, screened_record(config, correlation, spent)
+    config, record = screen(config, np.random.default_rng([config.seed, 1]))
+    on_message(f"bone screen: {record['evaluations']} evaluations chose active bones {config.forces.active_bones}")
+    return config, record
 
 
 def open_evaluator(config: Config, source: str = "config", backend: str = "threads", **options) -> Backend:

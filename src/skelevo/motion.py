@@ -356,7 +356,8 @@ def _rise_frames(scene: Scene, rise: np.ndarray, settled: bool, fps: float) -> n
 # A video's iteration plays in real time for its first REAL_TIME_S, then TIME_LAPSE times
 # faster until its slowest skeleton rests: the rises, throws and falls happen in the first
 # seconds, and what follows is bodies creeping to rest, which set the clip's length (one
-# slow skeleton held a floor-sit crouch iteration for 20 s). docs/benchmarks.md, "time-lapse".
+# slow skeleton held a floor-sit crouch iteration for 20 s). docs/benchmarks.md, "floor-sit as
+# the default (stop 21): the video of a staged run".
 REAL_TIME_S = 5.0
 TIME_LAPSE = 4
 

@@ -316,7 +316,13 @@ class Labels:
     filled through per frame: the same fill with the same mask, so the same pixels."""
 
     def __init__(
-        self, row: IterationRecord, iterations: int, width: int, height: int, stage: str | None = None, fast=False
+        self,
+        row: IterationRecord,
+        iterations: int,
+        width: int,
+        height: int,
+        stage: str | None = None,
+        fast: bool = False,
     ):
         from PIL import Image, ImageDraw
 

@@ -109,12 +109,9 @@ def ran_config(config: Config, k: int, stage: StageRecord) -> Config:
 def screened(stage_cfg: Config, start: StageStart | None, seed: int, k: int) -> tuple[Config, dict | None]:
     """Returns stage k's config with its bones chosen by the screen at its start when it
     says "auto" (generator [seed, 1, k]), and the screen's record (None: bones listed)."""
-    if stage_cfg.forces.active_bones != "auto":
-        return stage_cfg, None
-    from skelevo.bone_screen import screened_record, with_screened_bones
+    from skelevo.bone_screen import screen
 
-    chosen, correlation, spent = with_screened_bones(stage_cfg, np.random.default_rng([seed, 1, k]), start)
-    return chosen, screened_record(chosen, correlation, spent)
+    return screen(stage_cfg, np.random.default_rng([seed, 1, k]), start)
 
 
 def stage_key_pose(config: Config, k: int) -> PoseConfig:
@@ -146,14 +143,12 @@ def settled_end(evaluator: Backend, genome: np.ndarray) -> StageStart:
     """Returns the end of one genome's motion (n_genes,) as the start of the next stage,
     its time set to 0, with the tone holding this stage's key pose (as angles: found for
     the body when it names a posture). Simulated in this process, wherever the backend's
-    evaluations run (the same physics, bit for bit)."""
-    simulator = getattr(evaluator, "simulator", None)
-    local = Simulator(evaluator.scene, threads=1) if simulator is None else None
+    evaluations run (the same physics, bit for bit, on any number of threads)."""
+    simulator = Simulator(evaluator.scene, threads=1)
     try:
-        outcome = (simulator or local).run(np.asarray(genome, dtype=float)[None])
+        outcome = simulator.run(np.asarray(genome, dtype=float)[None])
     finally:
-        if local is not None:
-            local.close()
+        simulator.close()
     state = outcome.final_state[0].copy()
     state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
     return StageStart(state, evaluator.scene.key_pose)
