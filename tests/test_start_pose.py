@@ -166,6 +166,21 @@ def test_a_pose_given_instead_of_a_posture_name_is_completed_and_searched_from(f
         find_start_pose(built, config, PoseConfig(joints={"Tail": [1.0]}), ["back"])
 
 
+def test_a_slim_body_whose_head_props_its_chest_lies_supine_with_the_chin_a_little_tucked(found, tmp_path):
+    # The male of 1.90 m and 70 kg: the back of his head lies 4 mm behind his chest's, so
+    # with the neck straight his back stays 12 mm up. The neck is searched last, only then.
+    path = tmp_path / "slim.skeleton.toml"
+    path.write_text(to_toml(generate(1.90, 70.0, "male", name="slim")))
+    config = load_config(skeleton=str(path), task="supine")
+    built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
+    start = find_start_pose(built, config, "supine", ["back", "buttocks", "heels"])
+    assert max(start.contacts_reached.values()) <= config.fitness.ground_tolerance
+    neck = BodyParts(built).joints["neck"]
+    assert sum(start.pose.joints[name][0] for name in neck) > 0.0  # flexed: the head rolls onto its back
+    _, built, usual = found("adult-male", "supine")  # a body that lies down without it keeps its neck straight
+    assert all(usual.pose.joints[name][0] == 0.0 for name in BodyParts(built).joints["neck"])
+
+
 def test_parts_and_joints_come_from_the_roles_and_the_tree_whatever_the_topology(found):
     for body in ("adult-male", "adult-male-neck"):
         parts = BodyParts(found(body, "supine")[1])

@@ -98,7 +98,8 @@ CONTACTS: dict[str, tuple[str, ...]] = {  # what each posture puts down, unless 
     "prone": ("trunk", "head", "knees"),
 }
 
-# The angles the search moves: (role, dof), or "root" for the root's pitch, or "spine".
+# The angles the search moves: (role, dof), or "root" for the root's pitch, or "spine"
+# (or "neck", tried last: _search_start_pose) for a flexion shared over those joints.
 FREE_ANGLES = ("root", ("hip", 0), ("hip", 1), ("knee", 0), ("ankle", 0), "spine", ("shoulder", 0), ("elbow", 0))
 # A body whose legs differ (an imported rig's may, by centimetres) cannot put both feet
 # down with the same angles on both sides: the second leg's hip, knee and ankle flexion
@@ -456,8 +457,8 @@ class _Search:
         for offset, free in zip(x, self.free, strict=True):
             if free == "root":
                 pitch += offset
-            elif free == "spine":
-                for name, share in zip(parts.joints["spine"], parts.share(parts.joints["spine"], offset), strict=True):
+            elif free in ("spine", "neck"):
+                for name, share in zip(parts.joints[free], parts.share(parts.joints[free], offset), strict=True):
                     joints[name][0] += share
             elif len(free) == 3:  # one side's joint only
                 role, dof, side = free
@@ -635,15 +636,23 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
     # searching the shared angles first, as for a mirrored body (the legs' few centimetres
     # leave every part within about a millimetre), then every angle from there. Mirrored
     # legs, and poses the first way finds, are searched exactly as before.
+    #
+    # A head whose back lies behind the chest's (a slim body: the male of 1.90 m and 70 kg,
+    # the head 4 mm behind the chest box) cannot let the back down lying supine with the
+    # neck straight: the head props the chest 12 mm up. When every way above fails, the
+    # search tries once more with the neck's flexion free (the chin a little tucked, as a
+    # person lies); poses found before stay as they were.
     shared = tuple(f for f in free if isinstance(f, str) or len(f) == 2)
-    ways = (False, True) if shared != free else (False,)
-    for shared_first, (margin, clearance) in itertools.product(ways, ATTEMPTS):
+    ways = [(False, free)] + ([(True, free)] if shared != free else [])
+    if parts.joints["neck"]:
+        ways.append((False, (*free, "neck")))
+    for (shared_first, angles), (margin, clearance) in itertools.product(ways, ATTEMPTS):
         if shared_first:
             first = _Search(parts, template, contacts, shared, lean, margin, clearance, soft)
-            search = _Search(parts, first.pose(first.run()), contacts, free, lean, margin, clearance, soft)
+            search = _Search(parts, first.pose(first.run()), contacts, angles, lean, margin, clearance, soft)
             evaluations += first.evaluations
         else:
-            search = _Search(parts, template, contacts, free, lean, margin, clearance, soft)
+            search = _Search(parts, template, contacts, angles, lean, margin, clearance, soft)
         pose = search.pose(search.run())
         evaluations += search.evaluations
         heights, overlap, inside = search.measure(pose)
