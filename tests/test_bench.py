@@ -108,5 +108,8 @@ def test_bodies_runs_the_task_on_every_body_of_the_sweep_across_sex_stature_and_
     for row in rows:
         assert row["runs"] == 1 and row["successes"] + len(row["failed_seeds"]) == 1
         assert all(it["max"] <= 2 for it in row["stage_iterations"].values())
+        [seed] = row["seeds"]  # each seed's figures, so that sweeps over other seeds combine
+        assert seed["seed"] == 0 and seed["success"] == (row["successes"] == 1)
+        assert seed["stage_iterations"]["rise"] <= 2
         assert row["skeleton"] in markdown
     assert markdown == table and "Task `crouch`" in markdown

@@ -237,8 +237,8 @@ def sweep_skeletons(directory: Path) -> list[str]:
 
 def body_row(skeleton: str, res: dict) -> dict:
     """Returns one body's line of the bodies suite from its reproduce results: success
-    count, per stage the median and max iterations over the runs that got through it, and
-    the whole task's median evaluations and wall time."""
+    count, per stage the median and max iterations over the runs that got through it, the
+    whole task's median evaluations and wall time, and each seed's figures."""
     runs = res["per_run"]
     stages: dict[str, list[int]] = {}
     for run in runs:
@@ -257,6 +257,17 @@ def body_row(skeleton: str, res: dict) -> dict:
         "evaluations_median": float(np.median([r["evaluations"] for r in won])) if won else None,
         "wall_s_median": float(np.median([r["wall_s"] for r in runs])),
         "failed_seeds": [r["seed"] for r in runs if not r["success"]],
+        # Per seed, so that sweeps over other seeds combine into one table.
+        "seeds": [
+            {
+                "seed": r["seed"],
+                "success": r["success"],
+                "stage_iterations": {s["name"]: s["iterations"] for s in r.get("stages", [{"name": "rise", **r}])},
+                "evaluations": r["evaluations"],
+                "wall_s": r["wall_s"],
+            }
+            for r in runs
+        ],
     }
 
 
