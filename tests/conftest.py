@@ -1,14 +1,10 @@
 import importlib.util
 import os
-from pathlib import Path
 
 import pytest
 
 from skelevo.config import load_config
 from skelevo.evaluator import Evaluator
-
-# `--config PAPER_CROUCH --task crouch`: the crouch with the paper's arm interval (see the file).
-PAPER_CROUCH = str(Path(__file__).parent / "paper_crouch.toml")
 
 
 def require_tool(name: str, available: bool, how: str) -> None:

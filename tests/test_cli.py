@@ -94,10 +94,10 @@ def test_a_partial_config_may_choose_other_active_bones(tmp_path):
 
 
 def test_the_shipped_default_file_and_the_typed_defaults_agree():
-    crouch = load_config(task="crouch")  # the default file, then the crouch task: its [start] and the arms' interval
-    assert crouch.start.posture == "crouch" and crouch.forces.interval == (1.5, 3.75)
-    typed = Config().model_copy(update={"forces": Config().forces.model_copy(update={"interval": (1.5, 3.75)})})
-    assert crouch.model_copy(update={"start": None, "task": "floor-sit"}) == typed
+    crouch = load_config(task="crouch")  # the default file, then the crouch task, which adds only its [start]
+    assert (
+        crouch.start.posture == "crouch" and crouch.model_copy(update={"start": None, "task": "floor-sit"}) == Config()
+    )
     assert load_config().task == Config().task == "floor-sit"  # the default experiment: the paper's seat
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from conftest import PAPER_CROUCH, require_tool
+from conftest import require_tool
 
 from skelevo.cli import main
 from skelevo.config import load_config
@@ -39,8 +39,6 @@ def run_dir(tmp_path_factory):
             "run",
             "--task",
             "crouch",
-            "--config",
-            PAPER_CROUCH,
             "--out",
             str(out),
             "--threads",

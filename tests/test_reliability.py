@@ -24,8 +24,6 @@ QUICK = """\
 task = "crouch"
 seed = 2
 threads = 1
-[forces]
-interval = [0.5, 3.75]  # the paper's, as tests/paper_crouch.toml: a run that needs ten iterations or more
 [physics]
 static_time = 1.0
 max_time = 4.0
@@ -245,11 +243,9 @@ def test_a_run_with_huge_forces_finishes_and_reports_its_diverged_skeletons(tmp_
     monkeypatch.chdir(tmp_path)
     huge = tmp_path / "huge.toml"
     huge.write_text(
-        QUICK.replace("max_iterations = 12", "max_iterations = 3").replace(
-            "interval = [0.5, 3.75]",
-            "interval = [0.5, 1000.0]\n[forces.intervals]\n"
-            + "".join(f"Spine{k} = [0.5, 1000.0]\n" for k in (1, 2, 3)),
-        )
+        QUICK.replace("max_iterations = 12", "max_iterations = 3")
+        + "[forces]\ninterval = [0.5, 1000.0]\n[forces.intervals]\n"
+        + "".join(f"Spine{k} = [0.5, 1000.0]\n" for k in (1, 2, 3))
     )
     out = tmp_path / "huge"
     assert main(["run", "--config", str(huge), "--out", str(out), *AFTER_RUN_OFF]) == 1

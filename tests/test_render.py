@@ -8,7 +8,7 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 from chromium import chromium, open_page
-from conftest import PAPER_CROUCH, require_gl, require_tool
+from conftest import require_gl, require_tool
 from mp4 import read_mp4
 from PIL import Image
 
@@ -38,19 +38,7 @@ def run_dir(tmp_path_factory):
     rendered small by `skelevo render`."""
     require_gl()
     out = tmp_path_factory.mktemp("render") / "run"
-    base = [
-        "--task",
-        "crouch",
-        "--config",
-        PAPER_CROUCH,
-        "--seed",
-        "0",
-        "--max-iterations",
-        "2",
-        "--threads",
-        "2",
-        "--no-render",
-    ]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     assert not (out / "run.mp4").exists()  # --no-render
     assert main(["render", str(out), "--width", str(WIDTH), "--fps", str(FPS), "--threads", "2"]) == 0
@@ -271,21 +259,7 @@ def test_skelevo_run_simulates_nothing_again_for_its_exports_video_and_3d_view_a
     require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
     out = tmp_path / "run"
     assert main(
-        [
-            "run",
-            "--task",
-            "crouch",
-            "--config",
-            PAPER_CROUCH,
-            "--seed",
-            "0",
-            "--max-iterations",
-            "2",
-            "--threads",
-            "2",
-            "--out",
-            str(out),
-        ]
+        ["run", "--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--out", str(out)]
     ) in (0, 1)
     history = RunRecord.load(out).history
     assert sum(simulated) == 0  # the evolution kept every motion: the exports, video and view take them

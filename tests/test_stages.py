@@ -13,7 +13,6 @@ import time
 
 import numpy as np
 import pytest
-from conftest import PAPER_CROUCH
 from PIL import Image
 
 import skelevo
@@ -421,12 +420,10 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
 
 
 def test_the_crouch_runs_as_the_default_experiment_did_before_stages_existed(tmp_path):
-    # Seed 0 of the crouch, the default experiment until floor-sit, with the paper's arm
-    # interval as it had then, measured on this code before the stages were added: every
-    # skeleton stands after 7 iterations and 21 evaluations.
+    # Seed 0 of the crouch, the default experiment until floor-sit, measured on this code
+    # before the stages were added: every skeleton stands after 7 iterations and 21 evaluations.
     out = tmp_path / "default"
-    argv = ["run", "--task", "crouch", "--config", PAPER_CROUCH, "--seed", "0", "--threads", "1", "--out", str(out)]
-    assert main([*argv, *AFTER_RUN_OFF]) == 0
+    assert main(["run", "--task", "crouch", "--seed", "0", "--threads", "1", "--out", str(out), *AFTER_RUN_OFF]) == 0
     record = json.loads((out / "result.json").read_text())
     assert (record["iterations"], record["evaluations"]) == (7, 21)
     assert "stages" not in record and "stages" not in record["config"]

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from chromium import chromium, open_page
-from conftest import PAPER_CROUCH, require_tool
+from conftest import require_tool
 from PIL import Image
 
 from skelevo import view3d
@@ -27,19 +27,7 @@ def run_dir(tmp_path_factory):
     first, so its population is red, green and blue); no video: the view needs none."""
     require_tool("three.js", view3d.BUNDLE.is_file(), "make tools (npm ci --prefix tools, then esbuild)")
     out = tmp_path_factory.mktemp("view3d") / "run"
-    base = [
-        "--task",
-        "crouch",
-        "--config",
-        PAPER_CROUCH,
-        "--seed",
-        "0",
-        "--max-iterations",
-        "2",
-        "--threads",
-        "2",
-        "--no-render",
-    ]
+    base = ["--task", "crouch", "--seed", "0", "--max-iterations", "2", "--threads", "2", "--no-render"]
     assert main(["run", "--out", str(out), *base]) in (0, 1)
     return out
 
