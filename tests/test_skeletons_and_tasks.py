@@ -157,15 +157,15 @@ def test_no_shipped_task_keys_anything_on_a_skeletons_name():
 
 
 def test_the_crouch_is_kept_where_it_fits_the_body_and_found_where_it_does_not():
-    """The hand-set crouch rests with heels and hands down on the male (the paper's default
+    """The hand-set crouch rests with feet and hands down on the male (the paper's default
     experiment, unchanged); the female's shorter arms leave her hands up and she rolls
-    back, so her crouch is found for her, and says why."""
+    back, so her crouch is found for her, feet flat and hands down, and says why."""
     male = make_scene(load_config(task="crouch"))
     assert male.found_start is None
     female = make_scene(load_config(task="crouch", skeleton="adult-female"))
     assert "does not rest" in female.found_start["given_pose_rejected"]
     tol = load_config(task="crouch").fitness.ground_tolerance
-    assert set(female.found_start["contacts_m"]) == {"heels", "hands"}
+    assert set(female.found_start["contacts_m"]) == {"feet", "hands"}
     assert max(female.found_start["contacts_m"].values()) <= tol
 
 
