@@ -178,8 +178,15 @@ def test_an_unknown_task_or_a_task_with_foreign_keys_is_one_clear_error(tmp_path
         load_config(task=str(bad))
 
 
-def test_on_the_chair_the_skeleton_rests_on_the_seat_and_only_its_feet_touch_the_floor():
-    scene = make_scene(load_config(task="chair"))
+@pytest.mark.parametrize("body", ["adult-male", "female-1.5m-45kg"])
+def test_on_the_chair_the_skeleton_rests_on_the_seat_and_only_its_feet_touch_the_floor(body, tmp_path):
+    # The start is found for the body (feet flat on the floor), the seat put under its buttocks.
+    if body != "adult-male":
+        path = tmp_path / f"{body}.skeleton.toml"
+        path.write_text(to_toml(generate(1.50, 45.0, "female", name=body)))
+        body = str(path)
+    scene = make_scene(load_config(task="chair", skeleton=body))
+    assert scene.found_start["contacts_m"]["feet"] <= load_config().fitness.ground_tolerance
     model, data = scene.model, mujoco.MjData(scene.model)
     mujoco.mj_setState(model, data, scene.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data)

@@ -94,13 +94,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     # A [start] is found for this body, then settled as a placed poses.seated (with
     # keep_given, only where the given poses.seated does not rest on this body: below).
     if config.start is not None and not config.start.keep_given:
-        from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
-
-        start = config.start
-        try:
-            pose = find_start_pose(built, config, start.pose or start.posture, start.contacts, seat=start.seat)
-        except ConfigError as exc:
-            raise _in_task_file(config, exc) from None
+        pose = found_start(built, config)
         poses, found = poses.model_copy(update={"seated": pose.pose, "reach": "placed"}), pose.record()
     checked_pose(built, poses.lying, "poses.lying")  # validated; the script interpolates its angles
     seated = checked_pose(built, poses.seated, "poses.seated")
@@ -143,6 +137,18 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
         key_pose=standing_pose,
         found_key_pose=found_key,
     )
+
+
+def found_start(built: BuiltModel, config: Config):
+    """Returns the config's ``[start]`` found for this body (``start_pose.FoundPose``), or
+    raises ConfigError naming the task file, key and line."""
+    from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
+
+    start = config.start
+    try:
+        return find_start_pose(built, config, start.pose or start.posture, start.contacts, seat=start.seat)
+    except ConfigError as exc:
+        raise _in_task_file(config, exc) from None
 
 
 def _in_task_file(config: Config, error: ConfigError) -> ConfigError:

@@ -24,7 +24,7 @@ import numpy as np
 
 from skelevo.config import Config, PoseConfig
 from skelevo.impulses import ImpulsePlan, make_plan
-from skelevo.initial_pose import checked_pose, key_pose, lying_to_seated, make_initial_pose
+from skelevo.initial_pose import checked_pose, found_start, key_pose, lying_to_seated, make_initial_pose
 from skelevo.model import BuiltModel, build_model, seat_under_hips
 from skelevo.skeleton import load_skeleton
 
@@ -297,7 +297,10 @@ def make_scene(config: Config, start: StageStart | None = None) -> Scene:
     skeleton = load_skeleton(config.skeleton)
     built = build_model(skeleton, config.physics, config.tone)
     if config.scene.seat.enabled:  # placed under the start pose, so the model is built twice
-        seated = checked_pose(built, config.poses.seated, "poses.seated")
+        pose = config.poses.seated
+        if config.start is not None and config.start.seat:  # found for the body; the seat goes under it
+            pose = found_start(built, config).pose
+        seated = checked_pose(built, pose, "poses.seated")
         seat = seat_under_hips(built, seated, config.scene.seat)
         built = build_model(skeleton, config.physics, config.tone, props=(seat,))
     plan = make_plan(skeleton, config.forces, config.physics.timestep)

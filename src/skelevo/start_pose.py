@@ -40,7 +40,7 @@ import numpy as np
 
 from skelevo.config import PARTS, Config, KeyPoseConfig, PoseConfig
 from skelevo.errors import ConfigError
-from skelevo.model import BuiltModel, pose_qpos, self_collision_pairs
+from skelevo.model import BuiltModel, build_model, pose_qpos, seat_under_hips, self_collision_pairs
 from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts, trunk_bones
 from skelevo.skeleton import Bone, Joint, Skeleton
 
@@ -90,12 +90,28 @@ POSTURES: dict[str, dict] = {
     "supine": {"root_pitch": -90.0, "shoulder": [0.0, 10.0, 0.0]},
     # Lying face down, arms at the sides, the knees a little bent.
     "prone": {"root_pitch": 90.0, "knee": [20.0], "shoulder": [0.0, 10.0, 0.0]},
+    # Seated on a chair at the start of a sit-to-stand (its flexion-momentum phase): thighs
+    # level, the feet drawn back under the knees, the trunk bent forward, the arms forward.
+    # Searched with ``seat``: the seat is then put under the buttocks of the pose found.
+    "chair": {
+        "root_pitch": 0.0,
+        "hip": [90.0, 0.0, 0.0],
+        "knee": [120.0],
+        "ankle": [20.0, 0.0],
+        "spine": 80.0,
+        "shoulder": [45.0, 10.0, 0.0],
+        "elbow": [20.0],
+        # m: the belly may press into the thighs, as in the crouch (with 0.5 cm the heavy
+        # bodies' forward lean is refused: male 2.00 m / 120 kg, 1.1 cm after settling).
+        "trunk_on_legs": 0.05,
+    },
 }
 CONTACTS: dict[str, tuple[str, ...]] = {  # what each posture puts down, unless a task says otherwise
     "crouch": ("heels", "hands"),
     "floor-sit": ("buttocks", "heels", "hands"),
     "supine": ("back", "buttocks", "heels"),
     "prone": ("trunk", "head", "knees"),
+    "chair": ("feet",),  # on the floor; the buttocks on the seat
 }
 
 # The angles the search moves: (role, dof), or "root" for the root's pitch, or "spine"
@@ -398,6 +414,7 @@ class _Search:
         margin: float,
         clearance: float,
         soft: float = 0.0,
+        on_seat: tuple[str, ...] = (),
     ):
         self.parts = parts
         self.clearance = clearance
@@ -409,6 +426,8 @@ class _Search:
         self.data = mujoco.MjData(self.model)
         self.template = template
         self.items = [item for part in contacts for item in parts.items(part)]
+        # Parts on a seat bear weight (the support polygon) but need not reach the floor.
+        self.seated = [item for part in on_seat for item in parts.items(part)]
         self.margin = margin
         self.evaluations = 0
         self._ranges = {j.name: [d.range_deg for d in j.dofs] for j in self.built.skeleton.joints if j.type == "hinge"}
@@ -486,10 +505,10 @@ class _Search:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         lowest = _lowest_z(model, data, self._body_geoms)
-        points = np.array([_item_point(model, data, item) for item in self.items])
+        points = np.array([_item_point(model, data, item) for item in self.items + self.seated])
         com = data.subtree_com[self.built.body_ids[0], :2]
         self.behind = float(data.site_xpos[self._soles, 0].mean() - com[0])
-        return points[:, 2] - lowest, self.overlap(), _inside(com, points[:, :2])
+        return points[: len(self.items), 2] - lowest, self.overlap(), _inside(com, points[:, :2])
 
     def cost(self, x: np.ndarray) -> float:
         self.evaluations += 1
@@ -563,13 +582,15 @@ def find_start_pose(
 
     ``built`` is the body's model (its tone from ``config.tone``); ``config`` gives
     ``physics.static_speed``, ``poses.settle_time`` and ``fitness.ground_tolerance``.
-    ``seat``: the buttocks rest on a seat, not the floor (not searched yet: a chair's
-    start is its ``poses.seated``). Found once per process for the same body, physics,
+    ``seat``: the buttocks rest on a seat (``config.scene.seat``) put under them in the
+    pose found, as ``model.seat_under_hips`` does; the contacts are on the floor, the
+    centre of mass over them and the buttocks, and the pose settles on the seat (``built``
+    may have the seat or not). Found once per process for the same body, physics,
     tone and request (the search is deterministic; a run builds its scene several times).
     """
     key = (
         built.skeleton,
-        built.model.ngeom,  # a prop (a seat) changes the scene
+        "seat" if seat else built.model.ngeom,  # a prop changes the scene; a seat is placed under the pose found
         config.physics.model_dump_json(),
         config.tone.model_dump_json(),
         config.poses.settle_time,
@@ -610,9 +631,9 @@ def found_key_pose(built: BuiltModel, config: Config, pose: KeyPoseConfig) -> tu
 def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, seat: bool) -> FoundPose:
     """``find_start_pose`` without its cache: the search itself."""
     if seat:
-        raise ConfigError(
-            "start.seat: the start-pose finder does not place a seat yet; give the chair's pose as poses.seated"
-        )
+        if not config.scene.seat.enabled:
+            raise ConfigError("start.seat: the scene has no seat; set scene.seat.enabled = true")
+        built = build_model(built.skeleton, config.physics, config.tone)  # searched bare: the seat follows the pose
     if contacts is None:
         if not isinstance(posture, str) or posture not in CONTACTS:
             raise ConfigError("start.contacts: name the parts that rest on the floor")
@@ -646,13 +667,15 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
     ways = [(False, free)] + ([(True, free)] if shared != free else [])
     if parts.joints["neck"]:
         ways.append((False, (*free, "neck")))
+    on_seat = ("buttocks",) if seat else ()
     for (shared_first, angles), (margin, clearance) in itertools.product(ways, ATTEMPTS):
+        options = (lean, margin, clearance, soft, on_seat)
         if shared_first:
-            first = _Search(parts, template, contacts, shared, lean, margin, clearance, soft)
-            search = _Search(parts, first.pose(first.run()), contacts, angles, lean, margin, clearance, soft)
+            first = _Search(parts, template, contacts, shared, *options)
+            search = _Search(parts, first.pose(first.run()), contacts, angles, *options)
             evaluations += first.evaluations
         else:
-            search = _Search(parts, template, contacts, angles, lean, margin, clearance, soft)
+            search = _Search(parts, template, contacts, angles, *options)
         pose = search.pose(search.run())
         evaluations += search.evaluations
         heights, overlap, inside = search.measure(pose)
@@ -664,7 +687,12 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
                 f"centre of mass {-min(inside, 0):.3f} m outside the support"
             )
             continue
-        found = _settle(search, pose, config)
+        if seat:  # settled on a seat under the buttocks of the pose, as make_scene puts it
+            prop = seat_under_hips(built, pose_qpos(built, pose.joints, pose.root_pitch), config.scene.seat)
+            on_it = build_model(built.skeleton, config.physics, config.tone, props=(prop,))
+            found = _settle(_Search(BodyParts(on_it), template, contacts, angles, *options), pose, config)
+        else:
+            found = _settle(search, pose, config)
         if isinstance(found, str):
             failure = found
             continue
@@ -748,7 +776,10 @@ def _at_rest(
     overlap = search.overlap()
     tol = config.fitness.ground_tolerance
     lifted = {p: h for p, h in reached.items() if h > tol}
-    if speed >= config.physics.static_speed or drift > STILL_DRIFT:
+    # A body on a seat rocks in place on it (its capsules on the box: 0.05-0.08 rad/s, a few
+    # mm): it rests when it neither drifts nor rolls. Every other pose must also be still.
+    still = speed < config.physics.static_speed or bool(search.seated)
+    if not still or drift > STILL_DRIFT:
         return (
             f"the pose does not rest (root speed up to {speed:.3f}, drift {drift:.3f} m "
             f"in {CHECK_TIME:g} s after settling)"
