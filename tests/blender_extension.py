@@ -179,7 +179,7 @@ def main(zip_path: str, rig: str, skelevo: str, runs: str, seed: int) -> None:
             skelevo,
             "run",
             "--task",
-            "crouch",  # the panel's default task
+            "chair",  # the panel's default task
             "--skeleton",
             str(cli / "rig.skeleton.toml"),
             "--seed",

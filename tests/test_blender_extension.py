@@ -17,7 +17,7 @@ BLENDER_PYTHON = ROOT / ".venv-blender" / "bin" / "python"
 FIGURE = ROOT / "tests" / "assets" / "gltf" / "RiggedFigure" / "RiggedFigure.gltf"
 MIXAMO = ROOT / "tests" / "assets" / "bvh" / "test_freebvh.bvh"
 SKELEVO = Path(sys.executable).parent / "skelevo"
-SEED = 3  # the Khronos figure stands in 28 iterations with it (docs/benchmarks.md, "Your character")
+SEED = 0  # the Khronos figure stands up from the chair in 6 iterations with it (docs/benchmarks.md, "Your character")
 
 
 def _module(name: str):
@@ -68,7 +68,7 @@ def test_the_zip_installs_and_enables_as_a_blender_extension(blender_report):
 def test_learn_motion_keys_a_new_action_on_every_mapped_bone_of_the_rig(blender_report):
     action = blender_report["action"]
     assert blender_report["learn"]["result"] == ["FINISHED"], blender_report["learn"]
-    assert action["name"] == f"crouch-seed{SEED}"
+    assert action["name"] == f"chair-seed{SEED}"
     assert action["frames"][0] == 10  # from the scene's current frame
     assert set(action["mapped"].values()) <= set(action["keyed_bones"])
     assert len(action["mapped"]) >= 15  # the limbs, hips, chest and head

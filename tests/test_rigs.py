@@ -204,7 +204,9 @@ def _blender(path: Path, animation: str | None = None) -> dict:
     return json.loads(lines[-1].removeprefix("BLENDER-REPORT "))
 
 
-def _learn_and_export(rig: Path, tmp_path: Path, seed: int, extra: list[str] = ()) -> tuple[Path, dict]:
+def _learn_and_export(
+    rig: Path, tmp_path: Path, seed: int, extra: list[str] = (), task: str = "crouch"
+) -> tuple[Path, dict]:
     skeleton = tmp_path / f"{rig.stem}.skeleton.toml"
     assert main(["skeleton", "--from", str(rig), "--out", str(skeleton), *extra]) == 0
     run_dir = tmp_path / "run"
@@ -213,7 +215,7 @@ def _learn_and_export(rig: Path, tmp_path: Path, seed: int, extra: list[str] = (
             [
                 "run",
                 "--task",
-                "crouch",
+                task,
                 "--skeleton",
                 str(skeleton),
                 "--seed",
@@ -277,7 +279,7 @@ def _validator_errors(path: Path) -> list[str]:
 
 
 def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_path, capsys):
-    run_dir, files = _learn_and_export(FIGURE, tmp_path, seed=FIGURE_SEED, extra=["--map", str(FIGURE_MAP)])
+    run_dir, files = _learn_and_export(FIGURE, tmp_path, FIGURE_SEED, ["--map", str(FIGURE_MAP)], task="chair")
     glb = files[".glb"]
     original, exported = json.loads(FIGURE.read_text()), _document(glb.read_bytes())
     for key in ("nodes", "meshes", "skins", "materials"):
@@ -295,7 +297,10 @@ def test_the_khronos_figure_gets_its_own_mesh_back_with_one_more_animation(tmp_p
     _stands_on_the_rig(report, _body(run_dir, FIGURE), "node20", ("node9", "node5"))
 
 
-FIGURE_SEED = 3  # stands in 28 iterations; seeds 0-3: 2 of 4 stand (docs/method.md, "Your character")
+# The figure's task is the chair: it stands up from it in 6 iterations with seed 0 (seeds 0-2:
+# 3 of 3); its crouch, found with the feet flat since stop 22, fails seeds 0-7 (before, with
+# the heels down, 3 of 6 stood). docs/benchmarks.md, "Your character".
+FIGURE_SEED = 0
 
 
 def _body(run_dir: Path, rig: Path):

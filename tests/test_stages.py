@@ -78,7 +78,12 @@ def test_what_the_user_sets_applies_to_every_stage_over_what_a_stage_sets():
 def test_a_task_without_stages_reads_and_dumps_as_before():
     config = load_config(task="crouch")
     assert config.stages == [] and "stages" not in config.model_dump()
-    assert config.model_dump()["start"] == {"posture": "crouch", "seat": False, "keep_given": True}
+    assert config.model_dump()["start"] == {
+        "posture": "crouch",
+        "contacts": ["feet", "hands"],
+        "seat": False,
+        "keep_given": True,
+    }
 
 
 def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_hands(tmp_path):

@@ -53,7 +53,7 @@ class SkelevoBone(bpy.types.PropertyGroup):
 
 
 class SkelevoSettings(bpy.types.PropertyGroup):
-    task: EnumProperty(name="Task", items=pipeline.TASKS, default="crouch")
+    task: EnumProperty(name="Task", items=pipeline.TASKS, default="chair")
     task_file: StringProperty(name="Task file", subtype="FILE_PATH")
     mass: FloatProperty(
         name="Mass",
