@@ -21,6 +21,10 @@ below ``STILL_DRIFT``), with every named part within ``fitness.ground_tolerance`
 floor, no bones overlapping and the trunk not rolled. A pose that fails is searched again
 with a wider balance margin and a clearance between bones (``ATTEMPTS``).
 
+A seated start (``seat``, the chair) puts its contacts (the feet) on the floor with the
+centre of mass over them and the buttocks, then settles the pose on a seat put under the
+buttocks, as the scene will put it; there it may rock in place, but not drift or roll.
+
 The search is fixed: a compass search from the template (the best of a step up or down
 per angle, the step halved when none helps), then Nelder-Mead from there; deterministic,
 no random numbers. Nothing here names a bone: parts come from ``skelevo.parts`` (the
@@ -752,7 +756,8 @@ def _at_rest(
     """Returns (height per part, overlap as ``_Search.overlap``) of a settled state (data,
     at settled_state, its ctrl the tone's targets) if it rests there, or a sentence saying
     why not: held by the tone for CHECK_TIME more, the root never moves as fast as
-    physics.static_speed nor drifts (a slow topple starts slowly); no bones overlap; the
+    physics.static_speed (unless the body sits on a seat, where it rocks in place) nor
+    drifts (a slow topple starts slowly); no bones overlap; the
     trunk turned at most MAX_ROLL from first_quat (the root's orientation when the
     settling began); every part within fitness.ground_tolerance of the floor. data ends
     at settled_state. overlap_matters False: overlapping bones are measured, not refused."""
