@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 from PIL import Image, ImageDraw  # noqa: E402
 
-from skelevo.motion import open_run, replay, staged_motion  # noqa: E402
+from skelevo.motion import replay_members, staged_motion  # noqa: E402
 from skelevo.record import RunRecord  # noqa: E402
 from skelevo.render import FLOOR_RGBA  # noqa: E402
 
@@ -33,13 +33,10 @@ def motion_and_model(run_dir: Path):
     """Returns (qpos frames (n x nq), timestep s, MjModel) of a run's best whole motion."""
     if RunRecord.load(run_dir).stages:
         motion, built = staged_motion(run_dir)
-        return motion.qpos, motion.timestep, built.model
-    motion = replay(run_dir)
-    _, evaluator = open_run(run_dir)
-    try:
-        return motion.qpos, motion.timestep, evaluator.scene.model
-    finally:
-        evaluator.close()
+    else:  # the best, simulated once with its scene
+        replayed = replay_members(run_dir, [None])
+        motion, built = replayed.motions[0], replayed.scene.built
+    return motion.qpos, motion.timestep, built.model
 
 
 def side_view(run_dir: Path, every: float = 1.0, width: int = 240, height: int = 320, per_row: int = 12) -> Image.Image:

@@ -112,12 +112,11 @@ def screen_bones(config: Config, on_message: Say = _quiet) -> tuple[Config, dict
     """Returns the config with its active bones chosen by the sensitivity screen when it
     says ``active_bones = "auto"`` (``skelevo.bone_screen``), and the screen's record
     (None when the config lists its bones)."""
-    if config.forces.active_bones != "auto":
-        return config, None
     from skelevo.bone_screen import screen
 
     config, record = screen(config, np.random.default_rng([config.seed, 1]))
-    on_message(f"bone screen: {record['evaluations']} evaluations chose active bones {config.forces.active_bones}")
+    if record is not None:
+        on_message(f"bone screen: {record['evaluations']} evaluations chose active bones {config.forces.active_bones}")
     return config, record
 
 

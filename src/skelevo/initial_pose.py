@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -28,6 +29,9 @@ from skelevo.config import Config, PoseConfig, StartConfig, line_of
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, PosePlacer, pose_qpos
 from skelevo.tasks import load_task
+
+if TYPE_CHECKING:  # found_start imports it when first called
+    from skelevo.start_pose import FoundPose
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,7 @@ def make_initial_pose(built: BuiltModel, config: Config) -> InitialPose:
     )
 
 
-def found_start(built: BuiltModel, config: Config):
+def found_start(built: BuiltModel, config: Config) -> FoundPose:
     """Returns the config's ``[start]`` found for this body (``start_pose.FoundPose``), or
     raises ConfigError naming the task file, key and line."""
     from skelevo.start_pose import find_start_pose  # it settles poses the way this module does
