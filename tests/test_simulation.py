@@ -1,7 +1,7 @@
 import numpy as np
 
 from skelevo.evaluator import evaluate
-from skelevo.simulation import Simulator
+from skelevo.simulation import CONTROL_SPEC, Simulator
 
 
 def test_zero_force_does_not_stand_anybody_up(evaluator):
@@ -67,3 +67,64 @@ def test_impulses_of_three_body_weights_throw_the_body_and_never_count(evaluator
     assert fit.impulse_bw[0] > 2.9
     assert fit.peak_com[0] > 2.0 or fit.diverged[0]  # thrown metres up
     assert not fit.standing[0] and fit.psi[0] > 1.0
+
+
+def _spread(config):
+    from skelevo.config import with_overrides
+
+    return with_overrides(config, {"forces": {"spread": True}}, "test")
+
+
+def test_a_spread_burst_is_one_steady_force_over_its_span_with_the_same_total_impulse(config):
+    from skelevo.impulses import make_plan
+    from skelevo.skeleton import load_skeleton
+
+    spread = _spread(config)
+    h, forces = spread.physics.timestep, spread.forces
+    plan = make_plan(load_skeleton(), spread.forces, h)
+    genome = plan.sample(np.random.default_rng(9), 1)
+    steps = plan.force_steps[0]
+    assert steps[0] * h == forces.tau and len(steps) * h == np.float64(forces.chi * forces.dt)  # [tau, tau + chi dt)
+    force = plan.step_forces(genome, 0, h)
+    assert np.allclose(force * len(steps) * h, forces.chi * plan.body_impulses(genome, 0))
+    pulses = make_plan(load_skeleton(), config.forces, h)
+    assert np.array_equal(pulses.force_steps[0], pulses.steps[0])  # the paper's: one step per impulse
+
+
+def test_a_spread_burst_loads_the_feet_steadily_and_shakes_the_joints_less_than_its_kicks(config):
+    """One genome's first second, simulated step by step: the floor's push on the feet
+    (x body weight) after each kick drops and comes back; a steady force of the same
+    impulse lifts the body as much without shaking it."""
+    import mujoco
+
+    from skelevo.evaluator import Evaluator
+    from skelevo.realism import measure
+
+    genome = np.full((1, len(config.forces.active_bones)), 1.5)
+    lifted, flicker, shaking = {}, {}, {}
+    for name, cfg in (("kicks", config), ("spread", _spread(config))):
+        with Evaluator(cfg, threads=1) as ev:
+            scene, model = ev.scene, ev.scene.model
+            data = mujoco.MjData(model)
+            mujoco.mj_setState(model, data, scene.seated_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            feet = {model.body(f).id for f in scene.built.skeleton.feet}
+            weight, push, force = model.body_subtreemass[1] * 9.81, [], np.zeros(6)
+            states = [scene.seated_state]
+            for control in scene.window_controls(genome, scene.window_steps)[0]:
+                mujoco.mj_setState(model, data, control, CONTROL_SPEC)
+                mujoco.mj_step(model, data)
+                total = 0.0
+                for i in range(data.ncon):
+                    if feet & {model.geom_bodyid[data.contact[i].geom1], model.geom_bodyid[data.contact[i].geom2]}:
+                        mujoco.mj_contactForce(model, data, i, force)
+                        total += force[0]
+                push.append(total / weight)
+                states.append(np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+                mujoco.mj_getState(model, data, states[-1], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            burst = np.array(push[int(0.2 / scene.timestep) : int(1.0 / scene.timestep)])
+            lifted[name] = 1 - burst.mean()  # the share of the weight the feet do not carry
+            flicker[name] = np.abs(np.diff(burst)).mean()
+            shaking[name] = measure(scene, np.array(states), genome[0]).jitter_rad_s2
+    assert abs(lifted["spread"] - lifted["kicks"]) < 0.05  # the same help on average
+    assert flicker["spread"] < 0.5 * flicker["kicks"]
+    assert shaking["spread"] < 0.2 * shaking["kicks"]

@@ -214,6 +214,11 @@ class ForcesConfig(_Section):
     burst_scales: list[PositiveFloat] = Field(default_factory=list)
     """Multiplies the intervals of each burst, the first and then the extra ones (empty:
     1 for all), so that one phase of a rise can push harder than another."""
+    spread: bool = False
+    """False (the paper): each of a burst's chi impulses acts in the one physics step of its
+    instant. True: the burst acts as one constant force over [its start, its start + chi *
+    dt) with the same total impulse, so the body is lifted steadily rather than kicked every
+    dt (the kicks unload the feet, which then slide, and shake the joints)."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that

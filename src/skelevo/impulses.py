@@ -4,6 +4,12 @@ A genome is one impulse per active bone, in N·s; the burst repeats that impulse
 times, so the total external impulse of a skeleton is chi * sum(genome). An impulse J
 is applied as a vertical force J / h during the one physics step of length h that
 contains its instant, so results do not depend on the timestep beyond that rounding.
+
+With ``forces.spread`` (not in the paper) each burst is instead one constant force over
+its span [tau, tau + chi * dt), carrying the same total impulse: the body is lifted
+steadily instead of kicked every dt, so the loaded feet are not unloaded for a few steps
+after each kick (when they slide), and the joints do not shake at 1 / dt
+(docs/method.md, "Spread bursts").
 """
 
 from __future__ import annotations
@@ -26,6 +32,8 @@ class ImpulsePlan:
     alpha, beta: feasible interval of each gene, N·s (n_genes,).
     distribution: (n_active x n_bones) share of a gene's impulse that each bone receives.
     steps: the physics step index of each of the chi impulses of each burst (n_bursts x chi).
+    force_steps: per burst, the steps on which its force acts: its impulses' steps, or
+    with ``spread`` every step of its span.
     """
 
     bones: tuple[int, ...]
@@ -33,6 +41,8 @@ class ImpulsePlan:
     beta: np.ndarray
     distribution: np.ndarray
     steps: np.ndarray
+    force_steps: tuple[np.ndarray, ...]
+    spread: bool = False
 
     @property
     def size(self) -> int:
@@ -53,6 +63,25 @@ class ImpulsePlan:
         for row in range(len(self.bones)):
             out += genomes[:, first + row, None] * self.distribution[row]
         return out
+
+    def step_forces(self, genomes: np.ndarray, burst: int, timestep: float) -> np.ndarray:
+        """Returns the vertical force on each bone during each of ``force_steps[burst]``, N
+        (n x n_bones): the burst's chi impulses, each in its one step, or spread evenly over
+        the span. timestep: s."""
+        impulses = self.body_impulses(genomes, burst)
+        if not self.spread:
+            return impulses / timestep
+        return impulses * self.steps.shape[1] / (len(self.force_steps[burst]) * timestep)
+
+    @property
+    def first_step(self) -> int:
+        """Returns the first step on which any burst's force acts."""
+        return min(int(steps[0]) for steps in self.force_steps)
+
+    @property
+    def last_step(self) -> int:
+        """Returns the last step on which any burst's force acts."""
+        return max(int(steps[-1]) for steps in self.force_steps)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Returns n genomes drawn uniformly from the feasible intervals, (n x n_active)."""
@@ -96,6 +125,14 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
     steps = np.floor(times / timestep + 1e-9).astype(int)
     if len(set(steps[0].tolist())) != forces.chi:
         raise ConfigError(f"forces.dt: {forces.dt:g} s is shorter than the physics timestep {timestep:g} s")
+    if forces.spread:  # the steps whose start lies in [start, start + chi * dt)
+        ends = np.array(starts) + forces.chi * forces.dt
+        force_steps = tuple(
+            np.arange(np.ceil(a / timestep - 1e-9), np.ceil(b / timestep - 1e-9), dtype=int)
+            for a, b in zip(starts, ends, strict=True)
+        )
+    else:
+        force_steps = tuple(steps)
     scales = forces.burst_scales or [1.0] * len(starts)
     return ImpulsePlan(
         bones=bones,
@@ -103,4 +140,6 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
         beta=np.concatenate([k * beta for k in scales]),
         distribution=distribution,
         steps=steps,
+        force_steps=force_steps,
+        spread=forces.spread,
     )

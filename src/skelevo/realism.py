@@ -152,7 +152,7 @@ def measure(scene: Scene, states: np.ndarray, genome: np.ndarray) -> Realism:
 
     slide, steps, step_lengths = _foot_travel(soles)
     final = com[-1]
-    first_impulse = int(scene.plan.steps.min())
+    first_impulse = scene.plan.first_step
     arrived = np.nonzero(np.abs(com[first_impulse:] - final) <= RISEN * final)[0]
     hips, knees = _flexion_dofs(scene)
     hinges = np.concatenate(list(built.hinge_qpos.values()))
@@ -283,7 +283,7 @@ def measure_getup(stages: list[tuple[Scene, np.ndarray]]) -> GetUp | None:
     # A person's get-up is timed from the first movement: here the first stage's tone ramp
     # or its first impulse, whichever drives the body first.
     h = first_scene.timestep
-    first = min(int(first_scene.plan.steps.min()), int(round(first_scene.config.tone.ramp_start / h)))
+    first = min(first_scene.plan.first_step, int(round(first_scene.config.tone.ramp_start / h)))
     arrived = np.nonzero(np.abs(com[first:] - com[-1]) <= RISEN * com[-1])[0]
     if not len(arrived):
         return GetUp(None, float(still[first:].sum() * h), [])

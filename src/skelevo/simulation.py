@@ -9,7 +9,8 @@ does not depend on which batch or thread it ran in, and a replay is bit-identica
 
 Controls per step are [tone targets (nu), xfrc_applied (6 x nbody)]: the tone's targets
 move linearly from the seated to the standing pose over ``tone.ramp_time`` from
-``forces.tau``; the impulses of Eq. (1) are vertical xfrc forces on their steps.
+``forces.tau``; the impulses of Eq. (1) are vertical xfrc forces on their steps (or, with
+``forces.spread``, on every step of their burst's span).
 """
 
 from __future__ import annotations
@@ -87,8 +88,8 @@ class Scene:
         controls[:, :, : model.nu] = ctrl
         # xfrc layout: per body (world first) force xyz then torque xyz; z force is index 2.
         z_columns = model.nu + 6 * self.built.body_ids + 2
-        for burst, steps in enumerate(plan.steps):
-            forces = plan.body_impulses(genomes, burst) / self.timestep  # N during one step
+        for burst, steps in enumerate(plan.force_steps):
+            forces = plan.step_forces(genomes, burst, self.timestep)  # N during each of those steps
             for step in steps:
                 if step < nstep:
                     controls[:, step, z_columns] += forces
@@ -99,7 +100,7 @@ class Scene:
         """Returns the number of steps during which controls change (ramp and burst)."""
         tone = self.config.tone
         ramp_end = (tone.ramp_start + tone.via_time + tone.ramp_time) / self.timestep
-        return int(max(np.ceil(ramp_end), self.plan.steps.max() + 1))
+        return int(max(np.ceil(ramp_end), self.plan.last_step + 1))
 
 
 @dataclass
