@@ -336,7 +336,7 @@ def test_a_staged_run_that_stands_records_its_whole_get_up_and_polishes_its_last
 
 
 def test_each_stage_screens_its_own_bones_at_its_start_and_a_resumed_run_reads_them_back(tmp_path):
-    config = skelevo.load_config(task="supine", seed=0, threads=1, population=6, max_iterations=4,
+    config = skelevo.load_config(task="supine", seed=1, threads=1, population=6, max_iterations=4,
                                  active_bones="auto", screen_vectors=20)  # fmt: skip
     said = []
     first = skelevo.run(config, out=tmp_path / "run", render=False, export=False, on_message=said.append)
