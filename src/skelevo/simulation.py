@@ -90,9 +90,8 @@ class Scene:
         z_columns = model.nu + 6 * self.built.body_ids + 2
         for burst, steps in enumerate(plan.force_steps):
             forces = plan.step_forces(genomes, burst, self.timestep)  # N during each of those steps
-            for step in steps:
-                if step < nstep:
-                    controls[:, step, z_columns] += forces
+            steps = steps[steps < nstep]  # a spread burst has a force on every step of its span
+            controls[:, steps[:, None], z_columns] += forces[:, None, :]
         return controls
 
     @property
