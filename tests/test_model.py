@@ -24,6 +24,12 @@ def test_the_model_groups_its_hinges_into_the_sixteen_joints_of_table_one():
     assert model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
 
 
+def test_every_hinge_carries_the_armature_the_physics_gives_and_the_root_none():
+    assert np.allclose(_built().model.dof_armature[6:], 0.01)  # the default, as before the key existed
+    model = build_model(load_skeleton(), PhysicsConfig(armature=0.05), ToneConfig()).model
+    assert np.allclose(model.dof_armature[6:], 0.05) and np.allclose(model.dof_armature[:6], 0.0)
+
+
 def test_the_standing_pose_is_one_seventy_five_tall_with_the_hip_at_leg_length():
     built = _built()
     data = mujoco.MjData(built.model)

@@ -144,6 +144,8 @@ class PhysicsConfig(_Section):
     """Physics timestep, s (0.1 ms to 20 ms)."""
     friction: PositiveFloat = 1.0
     """Sliding friction coefficient between body and floor."""
+    armature: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.01
+    """Rotor inertia added to every hinge, kg·m² (MuJoCo's joint armature)."""
     static_speed: PositiveFloat = 0.05
     """A skeleton is static while every joint speed (rad/s) and root speed (m/s) is below this."""
     static_time: PositiveFloat = 5.0

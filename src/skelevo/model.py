@@ -128,7 +128,7 @@ def build_model(
                 hinge.axis = list(dof.axis)
                 hinge.range = [math.radians(dof.range_deg[0]), math.radians(dof.range_deg[1])]
                 hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-                hinge.armature = 0.01
+                hinge.armature = physics.armature
                 hinge.damping = [0.5, 0.0, 0.0]
         for k, g in enumerate(bone.geoms):
             geom = body.add_geom()
