@@ -63,8 +63,9 @@ def test_the_supine_task_is_three_stages_each_a_whole_config():
     config = load_config(task="supine")
     assert [s.name for s in config.stages] == ["sit", "crouch", "stand"]
     sit, crouch, stand = (stage_config(config, k) for k in range(3))
-    assert sit.physics.static_time == 1.0 and sit.forces.propagation == "bone"
-    assert crouch.forces.tau == 1.5 and crouch.fitness.goal.contacts == ["feet", "hands"]
+    assert sit.physics.static_time == 0.25 and sit.physics.static_speed == 0.2  # it hands over nearly still
+    assert sit.forces.propagation == "bone" and stand.physics.static_speed == 0.05  # the stand stands still
+    assert crouch.forces.tau == 0.5 and crouch.fitness.goal.contacts == ["feet", "hands"]
     assert crouch.poses.standing.posture == "crouch"  # the key pose is found for the body
     assert stand.fitness.goal is None and stand.physics.static_time == 5.0  # the paper's B1-B3, 5 s
     assert stand.forces.propagation == "descendants"  # what a stage does not set is the task's
@@ -281,7 +282,8 @@ def test_the_library_runs_a_staged_task_as_the_cli_does_with_every_stage_typed_i
     run = skelevo.run(config, out=tmp_path / "library", render=False, export=False)
     assert _result(run.directory) == _result(reference)
     record = run.record
-    assert [s.name for s in record.stages] == ["sit", "crouch"] and record.failed_stage == "crouch"
+    # population 6, 4 iterations a stage: the sit and the crouch pass, the stand does not
+    assert [s.name for s in record.stages] == ["sit", "crouch", "stand"] and record.failed_stage == "stand"
     assert record.history is record.stages[-1].history  # what replay, export and render read by default
     assert sum(s.iterations for s in record.stages) == record.iterations == run.iterations
     sit = record.stages[0]
@@ -394,7 +396,7 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
     for f in quick[1].iterdir():
         (copy / f.name).write_bytes(f.read_bytes())
     motion = replay(copy)  # the stages' best motions in sequence
-    stages = [replay_members(copy, [None], stage=k).motions[0] for k in range(2)]
+    stages = [replay_members(copy, [None], stage=k).motions[0] for k in range(len(_result(copy)["stages"]))]
     assert np.array_equal(motion.qpos, np.vstack([m.qpos for m in stages]))
     # stage 2 begins one physics step after where stage 1's best came to rest
     nq = stages[0].qpos.shape[1]

@@ -308,7 +308,7 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
 
     config = config.model_copy(update={"seed": seed})
     started = time.perf_counter()
-    getup = None
+    getup, stage_iterations = None, None
     if config.stages:  # stage by stage; the measures of the last stage's best, as best.realism
         from skelevo.stages import handed_over, run_stages
 
@@ -316,6 +316,7 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
         result, scene = runs[-1].result, runs[-1].scene
         success = len(runs) == len(config.stages) and result.success
         iterations, evaluations = sum(r.result.iterations for r in runs), sum(r.result.evaluations for r in runs)
+        stage_iterations = {stage.name: r.result.iterations for stage, r in zip(config.stages, runs, strict=False)}
         if success:
             getup = measure_getup(handed_over(runs))
     else:
@@ -328,6 +329,7 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
         "seed": seed,
         "success": success,
         "iterations": iterations,
+        **({"stage_iterations": stage_iterations} if stage_iterations is not None else {}),
         "evaluations": evaluations,
         "wall_s": time.perf_counter() - started,
         "best_standing": bool(last.standing[last.best]),
