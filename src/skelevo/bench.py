@@ -316,7 +316,7 @@ def realism_one(config: Config, seed: int, threads: int) -> dict:
         result, scene = runs[-1].result, runs[-1].scene
         success = len(runs) == len(config.stages) and result.success
         iterations, evaluations = sum(r.result.iterations for r in runs), sum(r.result.evaluations for r in runs)
-        stage_iterations = {stage.name: r.result.iterations for stage, r in zip(config.stages, runs, strict=False)}
+        stage_iterations = {r.name: r.result.iterations for r in runs}  # as bench bodies names them
         if success:
             getup = measure_getup(handed_over(runs))
     else:
