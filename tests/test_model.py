@@ -93,7 +93,7 @@ def test_the_bones_collide_only_with_self_collision_on_and_then_in_every_pair_no
     off = build_model(skeleton, PhysicsConfig(), ToneConfig()).model
     on = build_model(skeleton, PhysicsConfig(self_collision=True), ToneConfig()).model
     assert off.npair == 0
-    colliding, _ = self_collision_pairs(on)
+    colliding, _ = self_collision_pairs(on, skeleton.trunk)
     assert sorted(zip(on.pair_geom1, on.pair_geom2, strict=True)) == colliding
 
 
@@ -106,10 +106,12 @@ def _rigid_group(model, body: int) -> int:
 def test_excluded_pairs_are_those_overlapping_when_standing_or_hanging_from_one_rigid_group():
     """A pair is left out of self-collision because the box-and-capsule body cannot keep it
     apart: it interpenetrates in the standing pose, or both bones are joined to the same
-    rigid group (their joints sit on one box). Bones joined by a joint are no pair at all."""
+    rigid group (their joints sit on one box). Bones joined by a joint are no pair at all,
+    nor are two bones of the trunk (the belly between them folds)."""
     for name in ("adult-male", "adult-female", "adult-male-neck"):
-        model = build_model(load_skeleton(name), PhysicsConfig(), ToneConfig()).model
-        colliding, excluded = self_collision_pairs(model)
+        skeleton = load_skeleton(name)
+        model = build_model(skeleton, PhysicsConfig(), ToneConfig()).model
+        colliding, excluded = self_collision_pairs(model, skeleton.trunk)
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         group = {b: _rigid_group(model, b) for b in range(1, model.nbody)}
@@ -117,6 +119,7 @@ def test_excluded_pairs_are_those_overlapping_when_standing_or_hanging_from_one_
         for a, b in colliding + excluded:
             ga, gb = group[model.geom_bodyid[a]], group[model.geom_bodyid[b]]
             assert ga != gb and parent_group[ga] != gb and parent_group[gb] != ga  # not joined
+            assert not {model.body(ga).name, model.body(gb).name} <= set(skeleton.trunk)
             standing = mujoco.mj_geomDistance(model, data, a, b, 0.05, None)
             siblings = parent_group[ga] == parent_group[gb]
             assert ((a, b) in excluded) == (standing < 0 or siblings)

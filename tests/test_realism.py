@@ -90,7 +90,7 @@ def test_the_measure_leaves_out_exactly_the_pairs_self_collision_leaves_out(eval
     scene = evaluator.scene
     model = scene.model
     measures = realism.measure(scene, _states(scene, [standing] * 5), np.zeros(scene.plan.size))
-    _, excluded = self_collision_pairs(model)
+    _, excluded = self_collision_pairs(model, scene.built.skeleton.trunk)
     names = sorted({tuple(sorted(model.body(model.geom_bodyid[g]).name for g in pair)) for pair in excluded}, key=str)
     assert [tuple(p) for p in measures.excluded_pairs] == names
 

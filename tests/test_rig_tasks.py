@@ -42,7 +42,7 @@ def _settled_start(skeleton, task):
     config = load_config(task=task, skeleton=skeleton)
     built = build_model(load_skeleton(config.skeleton), config.physics, config.tone)
     assert len(free_angles(BodyParts(built))) == 11  # its legs are not mirror images: each searched
-    start = find_start_pose(built, config, config.start.posture, config.start.contacts)
+    start = find_start_pose(built, config, config.start.posture, config.start.contacts, seat=config.start.seat)
     model, data = built.model, mujoco.MjData(built.model)
     mujoco.mj_setState(model, data, start.settled_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data)
@@ -91,6 +91,21 @@ def figure(tmp_path_factory):
     path = tmp_path_factory.mktemp("figure") / "figure.skeleton.toml"
     path.write_text(import_rig(FIGURE, map_file=FIGURE_MAP)[0])
     return str(path)
+
+
+def test_the_cmu_rigs_short_belly_folds_at_the_chair_as_a_shipped_bodys_does(cmu):
+    # The rig's belly segment is 11 cm: its chest box reaches its pelvis box at 60 degrees of
+    # spine flexion. With the two boxes colliding its chair start leaned 59 degrees (of the
+    # posture's 80) and it never rose; the trunk's bones are now no contact pair (the belly
+    # folds), and the start leans as far as the spine's other limits let it.
+    model, data, start = _settled_start(cmu, "chair")
+    spine = start.pose.joints["Spine2"][0] + start.pose.joints["Spine3"][0]
+    assert spine > 70.0
+    pelvis, chest = model.body("Spine1").id, model.body("Spine3").id
+    pairs = {frozenset(model.geom_bodyid[[g1, g2]]) for g1, g2 in zip(model.pair_geom1, model.pair_geom2, strict=True)}
+    assert model.npair > 0 and frozenset({pelvis, chest}) not in pairs
+    # and it rests there, the feet on the floor
+    assert {"L-Foot", "R-Foot"} <= _on_the_floor(model, data)
 
 
 def test_the_khronos_figures_own_crouch_meets_the_crouch_stage_goal_of_every_task(figure):

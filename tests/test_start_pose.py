@@ -124,7 +124,7 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
     placed = pose_qpos(built, start.pose.joints, start.pose.root_pitch)
     trunk = {b.name for b in parts.trunk}
     legs = {b.name for b in (*parts.bones("hip"), *parts.bones("knee"))}
-    colliding = set(self_collision_pairs(model)[0]) if self_collision else set()
+    colliding = set(self_collision_pairs(model, built.skeleton.trunk)[0]) if self_collision else set()
     for qpos, settled in ((placed, False), (data.qpos.copy(), True)):
         for pair, dist in _self_contacts(model, qpos).items():
             names = {model.body(model.geom_bodyid[g]).name for g in pair}

@@ -195,7 +195,7 @@ def build_model(
 
     model = spec.compile()
     if physics.self_collision:  # the pairs depend on the standing pose, so on the compiled model
-        for g1, g2 in self_collision_pairs(model)[0]:
+        for g1, g2 in self_collision_pairs(model, skeleton.trunk)[0]:
             pair = spec.add_pair()
             pair.geomname1, pair.geomname2 = model.geom(g1).name, model.geom(g2).name
             pair.condim = 3
@@ -301,7 +301,9 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
     return float((pos + corners @ mat.T)[:, 2].min())
 
 
-def self_collision_pairs(model: mujoco.MjModel) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+def self_collision_pairs(
+    model: mujoco.MjModel, trunk: tuple[str, ...]
+) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """Returns (colliding, excluded) geom pairs (geom ids, ascending) of the bones that can
     press into each other, derived from the skeleton's tree and its standing pose alone.
 
@@ -309,7 +311,14 @@ def self_collision_pairs(model: mujoco.MjModel) -> tuple[list[tuple[int, int]], 
     its parent: one rigid group (MuJoCo's ``body_weldid``). Left out altogether are the
     geoms of one group and of two groups joined by one joint (MuJoCo's own rule for bodies
     it never lets collide): their shapes meet at the joint by construction (the pelvis box
-    and the thigh capsules at the hip, the upper arm and the chest at the shoulder).
+    and the thigh capsules at the hip, the upper arm and the chest at the shoulder). Left
+    out too are the pairs of the trunk's bones (``trunk``: ``Skeleton.trunk``'s names, root
+    to chest): between the pelvis and the chest lies the belly, which a bending person
+    folds, while their boxes are rigid. A rig with a short belly segment (the CMU BVH's
+    11 cm) has its chest box in its pelvis box by 1.9 cm at the chair's 80 degrees of
+    spine flexion, and the shipped bodies' stay 3 cm apart there; with the pair colliding
+    the rig's chair start could lean its trunk only 60 degrees and it never rose (0 of
+    3 seeds; 3 of 3 without: docs/benchmarks.md, "Your character").
     Every other pair of bones is a candidate; excluded of them, and listed by the realism
     measure, are
 
@@ -328,6 +337,7 @@ def self_collision_pairs(model: mujoco.MjModel) -> tuple[list[tuple[int, int]], 
     ``start_pose`` allows every candidate pair its standing overlap.
     """
     weld, parent = model.body_weldid, model.body_parentid
+    trunk_groups = {weld[model.body(name).id] for name in trunk}
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)  # qpos0: the standing reference pose
     geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
@@ -335,7 +345,7 @@ def self_collision_pairs(model: mujoco.MjModel) -> tuple[list[tuple[int, int]], 
     for i, a in enumerate(geoms):
         for b in geoms[i + 1 :]:
             wa, wb = weld[model.geom_bodyid[a]], weld[model.geom_bodyid[b]]
-            if wa == wb or weld[parent[wa]] == wb or weld[parent[wb]] == wa:
+            if wa == wb or weld[parent[wa]] == wb or weld[parent[wb]] == wa or {wa, wb} <= trunk_groups:
                 continue
             siblings = weld[parent[wa]] == weld[parent[wb]]
             standing = mujoco.mj_geomDistance(model, data, a, b, 0.05, None)

@@ -53,22 +53,10 @@ class Part:
     corners: tuple[int, ...] = (0, 1, 2, 3)
 
 
-def trunk_bones(skeleton: Skeleton) -> tuple[str, ...]:
-    """Returns the root-to-shoulder-girdle path: the lowest common ancestor of the head and
-    the hands and every bone between it and the root."""
-    paths = [
-        [skeleton.bone(n).name, *(b.name for b in skeleton.backward_sequence(n))]
-        for n in (skeleton.head, *skeleton.hands)
-    ]
-    common = set(paths[0]).intersection(*paths[1:])
-    top = next(n for n in paths[0] if n in common)  # the lowest one: paths run upwards from the part
-    return (top, *(b.name for b in skeleton.backward_sequence(top)))[::-1]
-
-
 def resolve_parts(skeleton: Skeleton) -> dict[str, Part]:
     """Returns every part of PARTS for this skeleton."""
     parents = {b.name: b.parent for b in skeleton.bones}
-    chest = trunk_bones(skeleton)[-1]
+    chest = skeleton.trunk[-1]
     parts = {
         "feet": Part("feet", skeleton.feet, "soles"),
         "heels": Part("heels", skeleton.feet, "soles", _HEEL_CORNERS),

@@ -95,7 +95,7 @@ def overlap_pairs(scene: Scene) -> tuple[list[tuple[int, int]], list[tuple[int, 
     joined by a joint; excluded are those already interpenetrating when standing. The same
     pairs as the model's self-collision (``model.self_collision_pairs``): with
     ``physics.self_collision`` on, the checked pairs are the ones that collide."""
-    return self_collision_pairs(scene.model)
+    return self_collision_pairs(scene.model, scene.built.skeleton.trunk)
 
 
 def _flexion_dofs(scene: Scene) -> tuple[list[int], list[int]]:

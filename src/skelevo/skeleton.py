@@ -110,6 +110,15 @@ class Skeleton:
                 children[b.parent].append(b.name)
         return {k: tuple(v) for k, v in children.items()}
 
+    @cached_property
+    def trunk(self) -> tuple[str, ...]:
+        """Returns the trunk's bone names, root first: the path from the root to the lowest
+        common ancestor of the head and the hands (the chest, from which they hang)."""
+        paths = [[self.bone(n).name, *(b.name for b in self.backward_sequence(n))] for n in (self.head, *self.hands)]
+        common = set(paths[0]).intersection(*paths[1:])
+        top = next(n for n in paths[0] if n in common)  # the lowest one: paths run upwards from the part
+        return (top, *(b.name for b in self.backward_sequence(top)))[::-1]
+
     def children(self, key: int | str) -> tuple[Bone, ...]:
         """Returns the bones directly attached below this one."""
         return tuple(self.bone(n) for n in self._children[self.bone(key).name])

@@ -45,7 +45,7 @@ import numpy as np
 from skelevo.config import PARTS, Config, KeyPoseConfig, PoseConfig
 from skelevo.errors import ConfigError
 from skelevo.model import BuiltModel, build_model, pose_qpos, seat_under_hips, self_collision_pairs
-from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts, trunk_bones
+from skelevo.parts import Part, capsule_end, end_capsule, resolve_parts
 from skelevo.skeleton import Bone, Joint, Skeleton
 
 KINEMATIC_TOLERANCE = 0.005  # m, a part this close to the body's lowest point is down in the searched pose
@@ -211,12 +211,12 @@ class BodyParts:
     @cached_property
     def chest(self) -> Bone:
         """Returns the chest (``back``/``trunk``): the lowest common ancestor of the head and the hands."""
-        return self.skeleton.bone(trunk_bones(self.skeleton)[-1])
+        return self.skeleton.bone(self.skeleton.trunk[-1])
 
     @cached_property
     def trunk(self) -> tuple[Bone, ...]:
         """Returns the trunk: the bones from the root up to the chest."""
-        return tuple(self.skeleton.bone(b) for b in trunk_bones(self.skeleton))
+        return tuple(self.skeleton.bone(b) for b in self.skeleton.trunk)
 
     def bones(self, role: str) -> tuple[Bone, ...]:
         """Returns the bones that carry the joints of a role (e.g. "hip": the thighs)."""
@@ -452,7 +452,7 @@ class _Search:
         model = self.model
         trunk = {model.body(b.name).id for b in self.parts.trunk}
         legs = {model.body(b.name).id for b in (*self.parts.bones("hip"), *self.parts.bones("knee"))}
-        colliding, excluded = self_collision_pairs(model)
+        colliding, excluded = self_collision_pairs(model, self.parts.skeleton.trunk)
         pairs = sorted(colliding + excluded)
         self.data.qpos[:] = model.qpos0
         mujoco.mj_kinematics(model, self.data)
