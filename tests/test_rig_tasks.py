@@ -81,6 +81,9 @@ def test_the_cmu_rig_lies_prone_with_chest_head_and_knees_down_and_no_hand_in_a_
     assert max(start.contacts_reached.values()) <= 0.002
     assert start.overlap <= 0.006  # m, the finder's tolerance and slack
     assert {"Spine3", "Head", "L-UpperLeg", "R-UpperLeg"} <= _on_the_floor(model, data)
+    # The legs a little apart (unbounded, the search spread them 31 degrees each and the
+    # rig never rolled over from there).
+    assert all(abs(start.pose.joints[hip][1]) <= 15.0 for hip in ("L-Hip", "R-Hip"))
     # Face down: the chest's forward axis points at the floor.
     assert data.xmat[model.body("Spine3").id].reshape(3, 3)[2, 0] < -0.95
 

@@ -143,6 +143,16 @@ def test_the_found_start_puts_its_parts_down_overlaps_no_bones_and_rests(found, 
     assert np.linalg.norm(data.qpos[:3] - root) < 0.02
 
 
+@pytest.mark.parametrize("body", BODIES)
+def test_lying_face_down_the_legs_are_a_little_apart_not_spread(found, body):
+    # Unbounded, the search spread adult-female's legs 28 degrees each to put the knees down
+    # (a frog's pose; 7 degrees puts them down too), and a rig spread so never rolled over.
+    _, built, start = found(body, "prone", True)
+    for hip in ("L-Hip", "R-Hip"):
+        assert abs(start.pose.joints[hip][1]) <= 15.0
+    assert set(start.contacts_reached) == {"trunk", "head", "knees"}
+
+
 def test_the_search_is_deterministic(found):
     config, built, first = found("adult-female", "floor-sit")
     again = find_start_pose(built, config, "floor-sit")

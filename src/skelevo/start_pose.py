@@ -93,7 +93,17 @@ POSTURES: dict[str, dict] = {
     # Lying on the back, arms at the sides (a little out, clear of the hips).
     "supine": {"root_pitch": -90.0, "shoulder": [0.0, 10.0, 0.0]},
     # Lying face down, arms at the sides, the knees a little bent.
-    "prone": {"root_pitch": 90.0, "knee": [20.0], "shoulder": [0.0, 10.0, 0.0]},
+    "prone": {
+        "root_pitch": 90.0,
+        "knee": [20.0],
+        "shoulder": [0.0, 10.0, 0.0],
+        # degrees each hip may abduct from the template (the legs a little apart, as a person
+        # lies). Unbounded, the compass search's first 16-degree step spread the CMU rig's
+        # legs 31 degrees each (a frog's pose, its knees put down by the spread), though 7
+        # degrees puts them down too; from there it never rolled over (0 of 3 seeds). The
+        # other bodies' prone starts spread 6-13 degrees and stay as they were.
+        "bounds": {("hip", 1): 15.0},
+    },
     # Seated on a chair at the start of a sit-to-stand (its flexion-momentum phase): thighs
     # level, the feet drawn back under the knees, the trunk bent forward, the arms forward.
     # Searched with ``seat``: the seat is then put under the buttocks of the pose found.
@@ -419,8 +429,10 @@ class _Search:
         clearance: float,
         soft: float = 0.0,
         on_seat: tuple[str, ...] = (),
+        limits: dict[tuple[str, int], tuple[float, float]] | None = None,
     ):
         self.parts = parts
+        self.limits = limits or {}  # (joint, dof): degrees the search keeps the angle within, beside its range
         self.clearance = clearance
         self.free = free
         self.lean = lean
@@ -492,7 +504,8 @@ class _Search:
                     joints[name][dof] += offset
         for name, angles in joints.items():
             for k, (lo, hi) in enumerate(self._ranges[name]):
-                angles[k] = round(min(max(float(angles[k]), lo), hi), 2)
+                low, high = self.limits.get((name, k), (lo, hi))
+                angles[k] = round(min(max(float(angles[k]), lo, low), hi, high), 2)
         # Built unvalidated: every angle is a float within its joint's range by construction.
         return PoseConfig.model_construct(root_pitch=round(float(pitch), 2), joints=joints)
 
@@ -650,6 +663,12 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
     fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
     lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
     soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
+    bounds = POSTURES[posture].get("bounds", {}) if isinstance(posture, str) else {}
+    limits = {
+        (name, dof): (template.joints[name][dof] - bound, template.joints[name][dof] + bound)
+        for (role, dof), bound in bounds.items()
+        for name in parts.joints[role]
+    }
     free = tuple(f for f in free_angles(parts) if (f if isinstance(f, str) else f[:2]) not in fixed)
     for part in contacts:
         parts.items(part)  # unknown names fail before any search
@@ -673,7 +692,7 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
         ways.append((False, (*free, "neck")))
     on_seat = ("buttocks",) if seat else ()
     for (shared_first, angles), (margin, clearance) in itertools.product(ways, ATTEMPTS):
-        options = (lean, margin, clearance, soft, on_seat)
+        options = (lean, margin, clearance, soft, on_seat, limits)
         if shared_first:
             first = _Search(parts, template, contacts, shared, *options)
             search = _Search(parts, first.pose(first.run()), contacts, angles, *options)
