@@ -317,8 +317,8 @@ def self_collision_pairs(
     folds, while their boxes are rigid. A rig with a short belly segment (the CMU BVH's
     11 cm) has its chest box in its pelvis box by 1.9 cm at the chair's 80 degrees of
     spine flexion, and the shipped bodies' stay 3 cm apart there; with the pair colliding
-    the rig's chair start could lean its trunk only 60 degrees and it never rose (0 of
-    3 seeds; 3 of 3 without: docs/benchmarks.md, "Your character").
+    the rig's chair start could lean its trunk only 59 degrees and it never rose (0 of
+    3 seeds; 8 of 10 without: docs/benchmarks.md, "Your character").
     Every other pair of bones is a candidate; excluded of them, and listed by the realism
     measure, are
 

@@ -58,6 +58,7 @@ STILL_DRIFT = 0.01  # m, ... its root moving less than this
 # Posture templates in joint roles (degrees; one angle per dof of the role's joint, the
 # same on both sides: the skeleton files mirror the axes). ``spine`` is a total flexion
 # shared over the spine's joints in proportion to their flexion range; ``neck`` likewise.
+# ``bounds``: {(role, dof): degrees}, the most the search moves that angle from the template.
 POSTURES: dict[str, dict] = {
     # Today's floor-sit start (docs/method.md, "Seat"): a deep crouch on the heels leaning
     # back on the hands, the buttocks just above the floor.
@@ -98,10 +99,11 @@ POSTURES: dict[str, dict] = {
         "knee": [20.0],
         "shoulder": [0.0, 10.0, 0.0],
         # degrees each hip may abduct from the template (the legs a little apart, as a person
-        # lies). Unbounded, the compass search's first 16-degree step spread the CMU rig's
-        # legs 31 degrees each (a frog's pose, its knees put down by the spread), though 7
-        # degrees puts them down too; from there it never rolled over (0 of 3 seeds). The
-        # other bodies' prone starts spread 6-13 degrees and stay as they were.
+        # lies). Unbounded, the compass search's 16-degree steps spread the legs 18-32 degrees
+        # each on six of the thirteen bodies and rigs measured (a frog's pose: adult-female 28,
+        # the CMU rig 31), though a few degrees put the knees down too, and the CMU rig never
+        # rolled over from there (0 of 3 seeds). Those within the bound stay as they were
+        # (docs/method.md, "Start poses found").
         "bounds": {("hip", 1): 15.0},
     },
     # Seated on a chair at the start of a sit-to-stand (its flexion-momentum phase): thighs
@@ -292,7 +294,7 @@ class BodyParts:
         check_posture(name, "start.posture")
         template = POSTURES[name]
         joints: dict[str, list[float]] = {}
-        for role, names in self.joints.items():  # "fixed" and "root_pitch" are not roles
+        for role, names in self.joints.items():  # "fixed", "bounds" and "root_pitch" are not roles
             if role in ("spine", "neck"):
                 for joint, angle in zip(names, self.share(names, template.get(role, 0.0)), strict=True):
                     joints[joint] = [angle] + [0.0] * (len(self.joint(joint).dofs) - 1)
