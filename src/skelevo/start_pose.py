@@ -662,13 +662,13 @@ def _search_start_pose(built: BuiltModel, config: Config, posture, contacts, sea
         raise ConfigError("start.contacts: name at least one part that rests on the floor")
     parts = BodyParts(built)
     template = parts.posture(posture) if isinstance(posture, str) else parts.completed(posture)
-    fixed = POSTURES[posture].get("fixed", []) if isinstance(posture, str) else []
-    lean = LEAN_WEIGHT if isinstance(posture, str) and POSTURES[posture].get("lean") else 0.0
-    soft = POSTURES[posture].get("trunk_on_legs", 0.0) if isinstance(posture, str) else 0.0
-    bounds = POSTURES[posture].get("bounds", {}) if isinstance(posture, str) else {}
+    spec = POSTURES[posture] if isinstance(posture, str) else {}  # a given pose: none of a template's options
+    fixed = spec.get("fixed", [])
+    lean = LEAN_WEIGHT if spec.get("lean") else 0.0
+    soft = spec.get("trunk_on_legs", 0.0)
     limits = {
         (name, dof): (template.joints[name][dof] - bound, template.joints[name][dof] + bound)
-        for (role, dof), bound in bounds.items()
+        for (role, dof), bound in spec.get("bounds", {}).items()
         for name in parts.joints[role]
     }
     free = tuple(f for f in free_angles(parts) if (f if isinstance(f, str) else f[:2]) not in fixed)
