@@ -226,6 +226,22 @@ def test_resume_refuses_options_that_would_change_the_run(unfinished, capfd):
     assert "drop --seed" in capfd.readouterr().err
 
 
+def test_a_run_that_ran_out_of_iterations_goes_on_with_more_as_one_run_with_that_limit(quick, tmp_path, capfd):
+    config, reference = quick  # it needs 10 or more iterations
+    short = tmp_path / "short.toml"
+    short.write_text(QUICK.replace("max_iterations = 12", "max_iterations = 5"))
+    out = tmp_path / "short"
+    assert main(["run", "--config", str(short), "--out", str(out), *AFTER_RUN_OFF]) == 1
+    assert f"to go on with more iterations: skelevo run --resume {out} --max-iterations 25" in capfd.readouterr().out
+    assert main(["run", "--resume", str(out), "--max-iterations", "5", *AFTER_RUN_OFF]) == 2
+    assert "--max-iterations 5: the run's limit is already 5 iterations" in capfd.readouterr().err
+    assert _result(out)["iterations"] == 5  # a refusal changes nothing
+    assert main(["run", "--resume", str(out), "--max-iterations", "12", *AFTER_RUN_OFF]) == 0
+    assert _result(out) == _result(reference)  # the same iterations, genomes and fitness as one run to 12
+    assert main(["run", "--resume", str(out), "--max-iterations", "20", *AFTER_RUN_OFF]) == 2
+    assert "the run succeeded; more iterations would not change it" in capfd.readouterr().err
+
+
 def test_a_diverging_simulation_costs_only_its_own_skeleton(config):
     huge = with_overrides(config, HUGE_FORCES, "test")
     with Evaluator(huge, threads=2) as evaluator:

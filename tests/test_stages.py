@@ -6,6 +6,7 @@ few iterations: stage 1 (lying -> sit) is learned, the run ends in stage 2.
 """
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -291,6 +292,19 @@ def test_the_library_runs_a_staged_task_as_the_cli_does_with_every_stage_typed_i
     assert record.best is record.stages[-1].best
     measured = record.document["best"]["realism"]  # of the last stage's best, the end of the exported motion
     assert measured is None or measured["rise_duration_s"] >= 0
+
+
+def test_a_staged_run_whose_stand_ran_out_of_iterations_goes_on_as_one_run_with_the_higher_limit(quick, tmp_path):
+    config, reference = quick  # the stand fails at 4 iterations
+    gone_on = tmp_path / "gone-on"
+    shutil.copytree(reference, gone_on)
+    run = skelevo.run(resume=gone_on, max_iterations=7, render=False, export=False)
+    once = skelevo.run(config, out=tmp_path / "once", max_iterations=7, render=False, export=False)
+    assert _result(run.directory) == _result(once.directory)
+    assert [s.iterations for s in run.record.stages][:2] == [
+        s.iterations for s in skelevo.Run.load(reference).record.stages
+    ][:2]
+    assert run.record.stages[-1].iterations > 4
 
 
 def test_bench_realism_of_a_staged_task_measures_the_last_stages_best_as_the_run_records_it(quick):

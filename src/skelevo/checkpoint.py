@@ -36,7 +36,17 @@ _BOOLEAN = {"standing", "settled", "diverged"}
 
 
 def config_digest(config: Config) -> str:
-    """Returns a SHA-256 of the config, ignoring ``threads`` (results do not depend on it)."""
+    """Returns a SHA-256 of the config, ignoring ``threads`` (results do not depend on it)
+    and ``evolution.max_iterations`` (a run that ran out of iterations may go on with
+    more: the history it replays is the same under any limit, and the replay checks it)."""
+    data = config.model_dump(exclude={"threads": True, "evolution": {"max_iterations"}})
+    for stage in data.get("stages", []):  # a limit given for the whole run is each stage's too (config.with_overrides)
+        stage["evolution"].pop("max_iterations", None)
+    return _sha256(data)
+
+
+def _older_digest(config: Config) -> str:
+    """The digest of checkpoints written before the limit was ignored: still resumable."""
     return _sha256(config.model_dump(exclude={"threads"}))
 
 
@@ -80,6 +90,14 @@ def save_checkpoint(
     }
     document = {"format": FORMAT, "sha256": _sha256(body), "body": body}
     write_atomic(Path(run_dir) / name, (json.dumps(document, allow_nan=False) + "\n").encode())
+
+
+def saved_digest(path: Path) -> str | None:
+    """Returns the config digest a checkpoint file was written for (None: no readable one)."""
+    try:
+        return str(json.loads(Path(path).read_text())["body"]["config_sha256"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def saved_iteration(run_dir: Path, name: str = CHECKPOINT) -> int:
@@ -172,7 +190,7 @@ def load_checkpoint(
         checkpoint = Checkpoint(path, body, n_active)
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ConfigError(f"{path}: malformed checkpoint ({exc}); cannot resume") from None
-    if checkpoint.config_sha256 != config_digest(config):
+    if checkpoint.config_sha256 not in (config_digest(config), _older_digest(config)):
         raise ConfigError(f"{path}: written for another config than {Path(run_dir) / 'config.toml'}")
     if checkpoint.optimizer != optimizer:
         raise ConfigError(f"{path}: written by optimizer {checkpoint.optimizer!r}, not {optimizer!r}")

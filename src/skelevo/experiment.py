@@ -231,6 +231,7 @@ def run(
     address: str | None = None,
     workers: int | None = None,
     batch_size: int | None = None,
+    max_iterations: int | None = None,
     on_iteration: Callable[[IterationRecord], None] | None = None,
     on_message: Say | None = None,
     on_warning: Say | None = None,
@@ -246,7 +247,9 @@ def run(
     (then no config, out or force). threads: native threads (0: one per core; default
     the config's). render: the video and film strip (the plot and report are always
     written). export: best.bvh and best.glb. backend: "threads" or "ray" (with address,
-    workers, batch_size). on_iteration: each row of the iteration table, those replayed
+    workers, batch_size). max_iterations: the iteration limit (the config's when None);
+    with resume, a run that ran out of iterations goes on to this many (``rundir.go_on``:
+    more than it had; as one run with this limit). on_iteration: each row of the iteration table, those replayed
     from a checkpoint included. on_message, on_warning: lines of progress and of what
     went wrong without costing the run. progress: where the video's progress bar goes
     (default: nowhere). source: how scene errors name the config
@@ -268,11 +271,15 @@ def run(
             raise ConfigError(f"the run keeps its own config; leave out {names}", field="resume", mentions=given)
         directory = Path(resume)
         config, resuming = rundir.stored_config(directory, threads), True
+        if max_iterations is not None:
+            config = rundir.go_on(directory, config, max_iterations)
         source = source or str(directory / "config.toml")
         screen = None
     else:
         config, default_source = _resolve(config)
         source = source or default_source
+        if max_iterations is not None:
+            config = with_overrides(config, {"evolution": {"max_iterations": max_iterations}}, "max_iterations")
         if threads is not None:
             config = with_overrides(config, {"threads": threads}, "threads")
         # A staged task screens each stage's bones at the stage's own start (skelevo.stages).

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skelevo.config import Config, load_config, with_overrides
+from skelevo.config import Config, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
 from skelevo.results import jsonable, write_atomic, write_json, write_npy
 from skelevo.skeleton import skeleton_text
@@ -45,10 +45,11 @@ def _first_difference(a: dict, b: dict, prefix: str = "") -> str:
     return ""
 
 
+# What a run writes at its end, written again when a run that ran out of iterations goes on.
+ENDINGS = ("result.json", "run.mp4", "filmstrip.png", "fitness.png", "report.html", "best.bvh", "best.glb",
+           "population-*.glb")  # fmt: skip
 # What a run writes besides its defining files (config.toml, skeleton.toml, seated state).
-OUTPUTS = ("checkpoint.json", "result.json", "bone_screen.json", "run.mp4", "filmstrip.png", "fitness.png",
-           "report.html", "best.bvh", "best.glb", "population-*.glb",
-           "stage-*.checkpoint.json", "stage-*-start.npy")  # fmt: skip
+OUTPUTS = ("checkpoint.json", "bone_screen.json", "stage-*.checkpoint.json", "stage-*-start.npy", *ENDINGS)
 
 
 def stored_config(run_dir: Path, threads: int | None = None) -> Config:
@@ -58,6 +59,58 @@ def stored_config(run_dir: Path, threads: int | None = None) -> Config:
         raise ConfigError(f"{run_dir}: not a run directory (no config.toml)")
     config = load_config(path, whole=True)
     return config if threads is None else with_overrides(config, {"threads": threads}, "threads")
+
+
+def iteration_limit(config: Config) -> int:
+    """Returns the most iterations the config lets a run (of a staged config: one stage) take."""
+    stages = [stage_config(config, k).evolution.max_iterations for k in range(len(config.stages))]
+    return max([config.evolution.max_iterations, *stages])
+
+
+def go_on(run_dir: Path, config: Config, max_iterations: int) -> Config:
+    """Returns the run's stored config with the iteration limit raised to ``max_iterations``
+    (every stage's too) and writes it as the run's config.toml, so that resuming carries
+    the evolution on from where the limit stopped it, as one run with that limit would
+    have gone (the checkpoints do not depend on the limit: ``checkpoint.config_digest``).
+    Removes what the run wrote at its end (``ENDINGS``); the run writes it again.
+
+    Raises ConfigError (field "max_iterations") unless the limit is above every stage's,
+    or when the run already succeeded (it would end the same)."""
+    limit = iteration_limit(config)
+    if max_iterations <= limit:
+        raise ConfigError(
+            f"the run's limit is already {limit} iterations; give more to go on",
+            field="max_iterations",
+            value=max_iterations,
+        )
+    try:
+        succeeded = json.loads((run_dir / "result.json").read_text()).get("success") is True
+    except (OSError, ValueError, AttributeError):  # none yet (interrupted), or unreadable: written again
+        succeeded = False
+    if succeeded:
+        raise ConfigError(
+            "the run succeeded; more iterations would not change it", field="max_iterations", value=max_iterations
+        )
+    from skelevo.checkpoint import CHECKPOINT, config_digest, saved_digest
+    from skelevo.stages import checkpoint_name
+
+    written = [(CHECKPOINT, config)] if not config.stages else []
+    written += [(checkpoint_name(k), stage_config(config, k)) for k in range(len(config.stages))]
+    for name, part in written:
+        digest = saved_digest(run_dir / name)
+        if digest is not None and digest != config_digest(part):
+            raise ConfigError(
+                f"{run_dir / name} was written by a skelevo that could not go on with more iterations; "
+                "resume the run as it is",
+                field="max_iterations",
+                value=max_iterations,
+            )
+    config = with_overrides(config, {"evolution": {"max_iterations": max_iterations}}, "max_iterations")
+    write_atomic(run_dir / "config.toml", config.to_toml().encode())
+    for pattern in ENDINGS:
+        for path in run_dir.glob(pattern):
+            path.unlink(missing_ok=True)
+    return config
 
 
 def choose(out: Path, config: Config, force: bool) -> bool:

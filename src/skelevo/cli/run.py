@@ -9,7 +9,7 @@ from skelevo.cli import options
 from skelevo.errors import ConfigError
 
 EXIT_OK, EXIT_NOT_ALL_STANDING, EXIT_INTERRUPTED = 0, 1, 130
-_STORED = ("config", "seed", "max_iterations", "polish", "optimizer", "out", "skeleton", "task", "auto_bones", "force")
+_STORED = ("config", "seed", "polish", "optimizer", "out", "skeleton", "task", "auto_bones", "force")
 
 
 def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
@@ -20,7 +20,11 @@ def add(sub, parents: dict[str, argparse.ArgumentParser]) -> None:
     )
     run.add_argument("--seed", type=options.non_negative_int)
     run.add_argument("--out", help="run directory (default: runs/<date>-<time>-seed<N>)")
-    run.add_argument("--max-iterations", type=options.non_negative_int)
+    run.add_argument(
+        "--max-iterations",
+        type=options.count,
+        help="the iteration limit; with --resume, a run that ran out of iterations goes on to this many",
+    )
     run.add_argument("--polish", type=options.non_negative_int, help="iterations after success that lower the help")
     run.add_argument("--force", action="store_true", help="start afresh in a non-empty --out directory")
     run.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR (with its config)")
@@ -57,6 +61,7 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
         if given:
             raise ConfigError(f"--resume: the run keeps its own config; drop {', '.join(given)}")
         config, source = None, None
+        chosen["max_iterations"] = args.max_iterations
     else:
         overrides = {"seed": args.seed, "max_iterations": args.max_iterations, "optimizer": args.optimizer}
         overrides["polish"] = args.polish
@@ -86,4 +91,10 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
         hint = resume_hint(stop.directory)
         print(f"skelevo: interrupted; iteration {stop.iteration} is saved; resume with: {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return EXIT_OK if done.success else EXIT_NOT_ALL_STANDING
+    if done.success:
+        return EXIT_OK
+    from skelevo import rundir
+
+    limit = rundir.iteration_limit(rundir.stored_config(done.directory))
+    print(f"skelevo: to go on with more iterations: {resume_hint(done.directory)} --max-iterations {limit + 20}")
+    return EXIT_NOT_ALL_STANDING
