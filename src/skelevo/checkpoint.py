@@ -3,7 +3,8 @@
 ``checkpoint.json`` holds the ask/tell history of the run (every genome simulated and
 the evaluator's record of it), the iteration and evaluation counts, the random
 generator's state (``rng.bit_generator.state``) after the last iteration, the current
-population and its fitness, and a digest of the config. Resuming replays the history
+population and its fitness, and a digest of the config (all but the iteration limit: a
+run that ran out of iterations may go on with more, ``rundir.go_on``). Resuming replays the history
 through a fresh optimizer of the same seed, without simulating: the optimizer must ask
 for exactly the stored genomes, end with the stored population and fitness, and leave
 its generator in the stored state, or the resume is refused. That works for any
