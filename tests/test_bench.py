@@ -45,6 +45,14 @@ def test_reproduce_summarises_runs_that_agree_with_plain_runs_of_the_same_seeds(
     )
 
 
+def test_an_out_file_named_as_the_table_keeps_the_record_beside_it_not_over_it(tmp_path, capsys):
+    table = tmp_path / "difficulty.md"
+    assert main(["bench", "difficulty", "--samples", "2", "--threads", "1", "--out", str(table)]) == 0
+    record = json.loads(table.with_suffix(".json").read_text())
+    assert table.read_text() == record["markdown"] and record["results"]["random_samples"] == 2
+    assert f"wrote {table.with_suffix('.json')} and {table}" in capsys.readouterr().err
+
+
 def test_difficulty_counts_the_zero_vector_apart_from_the_random_ones(tmp_path, capsys):
     record, _, _ = _bench(tmp_path, capsys, "difficulty", "--samples", "20")
     res = record["results"]

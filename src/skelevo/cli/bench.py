@@ -69,6 +69,8 @@ def execute(args: argparse.Namespace, argv: list[str]) -> int:
     config, _ = experiment.screen_bones(config, lambda text: print(f"skelevo: {text}", flush=True))
     threads = args.threads if args.threads else (os.cpu_count() or 1)
     out = Path(args.out) if args.out else Path("runs") / "bench" / f"{args.suite}-{datetime.now():%Y%m%d-%H%M%S}.json"
+    if out.suffix == ".md":  # the table's name given: the record goes beside it, not over it
+        out = out.with_suffix(".json")
     markdown_path = out.with_suffix(".md")
     if args.runs is not None and args.seeds is not None and args.runs != len(args.seeds):
         raise ConfigError(f"--runs {args.runs} and --seeds {args.seeds.start}:{args.seeds.stop} disagree; give one")
