@@ -2,7 +2,7 @@
 where the best of the one before came to rest; resumable, replayable, checked.
 
 The runs use the shipped `supine` task (sit, crouch, stand) with a small population and
-few iterations: stage 1 (lying -> sit) is learned, the run ends in stage 2.
+few iterations: the sit and the crouch are learned, the run ends in the stand (stage 3).
 """
 
 import json
@@ -28,7 +28,7 @@ from skelevo.optimizers import make_optimizer
 from skelevo.parts import resolve_parts
 from skelevo.simulation import make_scene
 from skelevo.skeleton import load_skeleton, skeleton_text
-from skelevo.stages import checkpoint_name, next_start, settled_end, stage_index, stage_key_pose
+from skelevo.stages import checkpoint_name, next_start, rested_rows, settled_end, stage_index, stage_key_pose
 
 QUICK_SUPINE = """\
 task = "supine"
@@ -231,16 +231,25 @@ def test_the_papers_operators_seat_the_lying_skeletons_in_a_few_iterations(quick
 
 
 def test_a_stage_starts_where_the_best_of_the_stage_before_came_to_rest(quick):
+    # The shipped sit hands over "at_rest": where its hold began, not after it.
     config_path, run_dir = quick
-    record = _result(run_dir)
     config = with_overrides(load_config(config_path), {}, "test")
-    best = np.array(record["stages"][0]["best"]["forces_Ns"])
+    assert config.stages[0].hand_over == "at_rest"
+    best = np.array(_result(run_dir)["stages"][0]["best"]["forces_Ns"])
     with Evaluator(stage_config(config, 0), threads=1) as sit:
-        fitness, outcome = evaluate(sit.simulator, sit.goal, best[None])
+        fitness, outcome = evaluate(sit.simulator, sit.goal, best[None], keep_trajectory=True)
+        held, at_rest = settled_end(sit, best), settled_end(sit, best, "at_rest")
+        hold, scene = sit.scene.held_steps, sit.scene
     assert fitness.psi[0] == 0 and outcome.settled[0]
-    end = outcome.final_state[0].copy()
-    end[0] = 0.0  # the next stage's clock starts at 0
-    assert np.array_equal(np.load(run_dir / "stage-2-start.npy"), end)
+    motion = outcome.trajectory[0]
+    assert hold == round(config.stages[0].hold_time / scene.timestep)
+    speed = np.abs(motion[:, 1 + scene.model.nq : 1 + scene.model.nq + scene.model.nv]).max(axis=1)
+    static = scene.config.physics.static_speed
+    assert (speed[-hold:] < static).all() and speed[-hold - 1] >= static  # the hold: the last still run
+    assert np.array_equal(held.state[1:], motion[-1, 1:])  # "held": after the hold
+    assert np.array_equal(at_rest.state[1:], motion[-hold, 1:])  # "at_rest": where the hold began
+    assert at_rest.state[0] == held.state[0] == 0.0  # the next stage's clock starts at 0
+    assert np.array_equal(np.load(run_dir / "stage-2-start.npy"), at_rest.state)
 
 
 def test_replay_of_a_staged_run_regenerates_and_checks_its_stored_stage_starts(quick, tmp_path):
@@ -316,18 +325,24 @@ def test_bench_realism_of_a_staged_task_measures_the_last_stages_best_as_the_run
     assert (one["success"], one["iterations"]) == (recorded["success"], recorded["iterations"])
 
 
-def test_the_whole_get_up_is_timed_from_the_first_drive_and_holds_each_stages_rest_before_it_hands_over(quick):
+def test_the_whole_get_up_is_timed_from_the_first_drive_and_goes_on_where_each_stage_came_to_rest(quick):
     from skelevo.motion import replay_members
     from skelevo.realism import measure_getup
 
     config, reference = quick
-    stages = [replay_members(reference, [None], None, stage=k) for k in range(2)]  # the sit, then the crouch's best
-    getup = measure_getup([(replayed.scene, replayed.motions[0].forces) for replayed in stages])
-    sit_hold = load_config(config).stages[0].hold_time  # s the sit rests, every joint still, before it hands over
+    sit, crouch = [replay_members(reference, [None], None, stage=k) for k in range(2)]  # each stage's best
+    rested = rested_rows(sit.scene, "at_rest")  # the sit's hold after its first still step
+    getup = measure_getup([(sit.scene, sit.motions[0].forces, rested), (crouch.scene, crouch.motions[0].forces, 0)])
+    shown_hold = measure_getup([(sit.scene, sit.motions[0].forces, 0), (crouch.scene, crouch.motions[0].forces, 0)])
+    h, hold = sit.scene.timestep, load_config(config).stages[0].hold_time
+    assert rested == round(hold / h) - 1
     assert getup.duration_s == pytest.approx(sum(getup.stages_s), abs=1e-9)
-    assert getup.stages_s[0] >= sit_hold and getup.still_s >= sit_hold
-    sit_alone = measure_getup([(stages[0].scene, stages[0].motions[0].forces)])
-    assert sit_alone.duration_s < getup.duration_s  # the crouch goes on from where the sit rested
+    # What the hand-over at rest leaves out is the hold, every step of it still.
+    assert shown_hold.duration_s - getup.duration_s == pytest.approx(rested * h, abs=1e-9)
+    assert shown_hold.still_s - getup.still_s == pytest.approx(rested * h, abs=1e-9)
+    assert shown_hold.stages_s[1] == getup.stages_s[1]
+    sit_alone = measure_getup([(sit.scene, sit.motions[0].forces, rested)])
+    assert sit_alone.duration_s < getup.duration_s  # the crouch goes on from where the sit came to rest
 
 
 def test_a_staged_run_that_stands_records_its_whole_get_up_and_polishes_its_last_stage(tmp_path):
@@ -338,7 +353,7 @@ def test_a_staged_run_that_stands_records_its_whole_get_up_and_polishes_its_last
     best = run.record.document["best"]
     assert run.record.success and set(best["getup"]) == {"duration_s", "still_s", "stages_s"}
     assert best["getup"]["stages_s"][-1] >= best["realism"]["rise_duration_s"] - 0.05  # the stand is the last part
-    assert best["getup"]["duration_s"] > best["realism"]["rise_duration_s"] + config.stages[0].hold_time
+    assert best["getup"]["duration_s"] > best["realism"]["rise_duration_s"] + 1.0  # the crouch comes first
     # The polish ran among the stand's population: its best needs less help and still stands
     # from the stand's own start, and it is the stand the whole motion (the exports) ends in.
     polished = run.record.polished
@@ -409,13 +424,15 @@ def test_a_staged_run_renders_every_stage_and_exports_the_whole_motion(quick, tm
     copy.mkdir()
     for f in quick[1].iterdir():
         (copy / f.name).write_bytes(f.read_bytes())
-    motion = replay(copy)  # the stages' best motions in sequence
-    stages = [replay_members(copy, [None], stage=k).motions[0] for k in range(len(_result(copy)["stages"]))]
-    assert np.array_equal(motion.qpos, np.vstack([m.qpos for m in stages]))
-    # stage 2 begins one physics step after where stage 1's best came to rest
-    nq = stages[0].qpos.shape[1]
-    step = np.abs(stages[1].qpos[0] - np.load(copy / "stage-2-start.npy")[1 : 1 + nq]).max()
-    assert step < 0.01
+    motion = replay(copy)  # the stages' best motions in sequence, each until it hands over
+    stages = [replay_members(copy, [None], stage=k) for k in range(len(_result(copy)["stages"]))]
+    shown = [s.motions[0].qpos[: len(s.motions[0].qpos) - rested_rows(s.scene, "at_rest")] for s in stages[:-1]]
+    assert np.array_equal(motion.qpos, np.vstack([*shown, stages[-1].motions[0].qpos]))  # each until its hold began
+    for k, before in enumerate(shown):
+        # stage k + 2 begins one physics step after where stage k + 1's best came to rest: its last row shown
+        after = stages[k + 1].motions[0].qpos
+        assert np.array_equal(np.load(copy / f"stage-{k + 2}-start.npy")[1 : 1 + after.shape[1]], before[-1])
+        assert np.abs(after[0] - before[-1]).max() < 0.01
     done = export_motion(copy)
     assert done.frames == len(np.arange(0, (len(motion.qpos) - 1) * motion.timestep + 1e-9, 1 / 30))
     # the report's 3D view: the last stage's populations (with its goal's regions) and the whole motion

@@ -437,6 +437,10 @@ class StageConfig(_Section):
     hold_time: PositiveFloat = 5.0
     """How long the goal must hold, static, s (this stage's physics.static_time; 5 s at the
     last stage, as the paper)."""
+    hand_over: Literal["held", "at_rest"] = "held"
+    """Where the next stage starts: "held", after the hold; "at_rest", where the hold began
+    (the body has just come to rest, and the hold only checks that it stays there, so the
+    motion shows no pause). Nothing follows the last stage: there it changes nothing."""
     key_pose: KeyPoseConfig = KeyPoseConfig()
     """The tone's target of this stage (root_pitch is ignored), or a posture found for the
     body; default: standing."""

@@ -171,11 +171,18 @@ def staged_motion(run_dir: Path, simulations: RunSimulations | None = None) -> t
     iteration, from that stage's start until it settled, stage after stage (each stage
     starts where the one before ended), (frames x nq) at the physics timestep; and the
     built model of its first stage. simulations: the run's, to take the motions from."""
-    stages = RunRecord.load(Path(run_dir)).stages
+    from skelevo.stages import rested_rows
+
+    stages, config = RunRecord.load(Path(run_dir)).stages, stored_config(run_dir)
     replays = [replay_pairs(run_dir, [(None, None)], stage=k, simulations=simulations) for k in range(len(stages))]
     motions = [replayed.motions[0] for replayed in replays]
+    # Each stage's motion until its hand-over (StageConfig.hand_over), the last one's whole.
+    shown = [
+        m.qpos[: len(m.qpos) - (rested_rows(r.scene, config.stages[k].hand_over) if k + 1 < len(motions) else 0)]
+        for k, (m, r) in enumerate(zip(motions, replays, strict=True))
+    ]
     return Motion(
-        qpos=np.vstack([m.qpos for m in motions]),
+        qpos=np.vstack(shown),
         rise_start=motions[0].rise_start,
         timestep=motions[0].timestep,
         forces=np.concatenate([m.forces for m in motions]),

@@ -252,20 +252,22 @@ class GetUp:
         return {k: _rounded(v) for k, v in asdict(self).items()}
 
 
-def measure_getup(stages: list[tuple[Scene, np.ndarray]]) -> GetUp | None:
+def measure_getup(stages: list[tuple[Scene, np.ndarray, int]]) -> GetUp | None:
     """Returns the whole get-up of a staged run's best motion: stages holds, in order, each
-    stage's scene and the genome (n_genes,) N·s of the best it handed over (the last
-    stage's: its best). Each is simulated again (one thread); None if one diverged."""
+    stage's scene, the genome (n_genes,) N·s of the best it handed over (the last stage's:
+    its best) and how many of its motion's last rows come after its hand-over
+    (``stages.handed_over``). Each is simulated again (one thread); None if one diverged."""
     from skelevo.simulation import Simulator
 
     com, still, stage_of = [], [], []
-    for k, (scene, genome) in enumerate(stages):
+    for k, (scene, genome, rested) in enumerate(stages):
         with Simulator(scene, threads=1) as simulator:
             outcome = simulator.run(np.atleast_2d(genome), keep_trajectory=True)
         if outcome.diverged[0]:
             return None
         model = scene.model
         states = np.vstack([scene.seated_state, outcome.trajectory[0]])
+        states = states[: len(states) - rested]
         if k:  # a stage's start is the step the one before ended at: counted once
             states = states[1:]
         data = mujoco.MjData(model)

@@ -95,6 +95,12 @@ class Scene:
         return controls
 
     @property
+    def held_steps(self) -> int:
+        """Returns the steps a skeleton must stay static to settle (physics.static_time; a
+        stage's hold): a settled motion's last held_steps rows are its still run."""
+        return int(np.ceil(self.config.physics.static_time / self.timestep))
+
+    @property
     def window_steps(self) -> int:
         """Returns the number of steps during which controls change (ramp and burst)."""
         tone = self.config.tone
@@ -162,7 +168,7 @@ class Simulator:
         window = scene.window_steps
         first = int(np.ceil(window / chunk)) * chunk
         max_steps = int(np.ceil(cfg.physics.max_time / h))
-        static_needed = int(np.ceil(cfg.physics.static_time / h))
+        static_needed = scene.held_steps
         qvel = slice(1 + model.nq, 1 + model.nq + model.nv)
 
         state = np.tile(scene.seated_state, (n, 1))
@@ -278,7 +284,7 @@ def _quiet_mujoco_log() -> None:
 
 @dataclass(frozen=True)
 class StageStart:
-    """Where a stage after the first starts: the previous stage's settled end.
+    """Where a stage after the first starts: where the previous stage settled (its hand-over).
 
     state: (nstate,) mjSTATE_FULLPHYSICS (its time is set to 0). key_pose: the previous
     stage's key pose, the tone's target there, from which this stage's tone ramps.

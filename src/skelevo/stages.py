@@ -3,8 +3,9 @@
 Each stage is a whole config (``config.stage_config``): its key pose is the tone's
 target, its burst(s) of impulses have their own genes, its goal is a region per named
 part and floor contacts (or the paper's B1-B3), held static for its ``hold_time``.
-Stage 1 starts from the task's start; stage k+1 from the settled end state of the best
-skeleton of stage k's last iteration, with the tone holding stage k's key pose. Each
+Stage 1 starts from the task's start; stage k+1 from where the best skeleton of stage k's
+last iteration settled (after its hold, or with ``hand_over = "at_rest"`` where the hold
+began), with the tone holding stage k's key pose. Each
 stage runs the configured optimizer until its goal is met (for the paper's: every
 skeleton of the population) or its iteration limit; the run fails at the first stage
 that does not succeed.
@@ -132,33 +133,45 @@ def _in_task_file(config: Config, k: int, message: str) -> str:
     return f"{source}: {key}{line_of(text, ('stages', k, 'key_pose'))}: {rest}"
 
 
-def next_start(evaluator: Backend, result: EvolutionResult) -> StageStart:
+def next_start(evaluator: Backend, result: EvolutionResult, hand_over: str = "held") -> StageStart:
     """Returns where the next stage starts: the settled end of the best skeleton of this
     stage's last iteration (simulated once more: the simulation is deterministic)."""
     last = result.history[-1]
-    return settled_end(evaluator, last.forces[last.best])
+    return settled_end(evaluator, last.forces[last.best], hand_over)
 
 
-def settled_end(evaluator: Backend, genome: np.ndarray) -> StageStart:
-    """Returns the end of one genome's motion (n_genes,) as the start of the next stage,
-    its time set to 0, with the tone holding this stage's key pose (as angles: found for
-    the body when it names a posture). Simulated in this process, wherever the backend's
-    evaluations run (the same physics, bit for bit, on any number of threads)."""
+def rested_rows(scene: Scene, hand_over: str) -> int:
+    """Returns how many of the last rows of a stage's settled motion come after its hand-over
+    (StageConfig.hand_over): "at_rest", the hold's after its first still step; else none."""
+    return scene.held_steps - 1 if hand_over == "at_rest" else 0
+
+
+def settled_end(evaluator: Backend, genome: np.ndarray, hand_over: str = "held") -> StageStart:
+    """Returns where one genome's motion (n_genes,) hands over (StageConfig.hand_over: after
+    its hold, or where the hold began) as the start of the next stage, its time set to 0,
+    with the tone holding this stage's key pose (as angles: found for the body when it
+    names a posture). Simulated in this process, wherever the backend's evaluations run
+    (the same physics, bit for bit, on any number of threads)."""
+    rested = rested_rows(evaluator.scene, hand_over)
     simulator = Simulator(evaluator.scene, threads=1)
     try:
-        outcome = simulator.run(np.asarray(genome, dtype=float)[None])
+        outcome = simulator.run(np.asarray(genome, dtype=float)[None], keep_trajectory=rested > 0)
     finally:
         simulator.close()
-    state = outcome.final_state[0].copy()
+    state = (outcome.trajectory[0][-1 - rested] if rested else outcome.final_state[0]).copy()
     state[0] = 0.0  # mjSTATE_FULLPHYSICS begins with the time
     return StageStart(state, evaluator.scene.key_pose)
 
 
-def handed_over(runs: list[StageRun]) -> list[tuple[Scene, np.ndarray]]:
-    """Returns each stage's scene and the genome (n_genes,) N·s of the best it handed over
-    (of the last stage, its best, after polish the polished best): the staged run's whole
-    motion (``realism.measure_getup``)."""
-    return [(run.scene, run.best) for run in runs]
+def handed_over(runs: list[StageRun]) -> list[tuple[Scene, np.ndarray, int]]:
+    """Returns each stage's scene, the genome (n_genes,) N·s of the best it handed over (of
+    the last stage, its best, after polish the polished best) and how many of its motion's
+    last rows come after the hand-over (``rested_rows``; the last stage's: none): the staged
+    run's whole motion (``realism.measure_getup``)."""
+    return [
+        (run.scene, run.best, rested_rows(run.scene, run.hand_over) if k + 1 < len(runs) else 0)
+        for k, run in enumerate(runs)
+    ]
 
 
 def _check_or_store(out: Path, k: int, state: np.ndarray, resuming: bool) -> None:
@@ -182,6 +195,7 @@ class StageRun:
     bone_screen: dict | None = None  # what its screen chose and spent (active_bones "auto")
     polished: PolishResult | None = None  # of the last stage, with evolution.polish
     kept: dict[bytes, KeptMotion] | None = None  # with keep: the motions its evaluations kept
+    hand_over: str = "held"  # StageConfig.hand_over
 
     @property
     def best(self) -> np.ndarray:
@@ -313,7 +327,8 @@ def _run_stage(
             on_row(row)
         result = evolve(evaluator, optimizer, on_iteration=on_iteration, resume=so_far)
         last = k + 1 == len(config.stages)
-        following = next_start(evaluator, result) if result.success and not last else None
+        hand_over = config.stages[k].hand_over
+        following = next_start(evaluator, result, hand_over) if result.success and not last else None
         polished = None
         if keeping:
             evaluator.keep_motions(False)  # the polish's genomes are no member of the iterations
@@ -331,6 +346,7 @@ def _run_stage(
         scene,
         polished=polished,
         kept=evaluator.motions if keeping else None,
+        hand_over=config.stages[k].hand_over,
     )
     return run, following
 
@@ -404,7 +420,7 @@ def chained_starts(
             forces = stage.best.forces
             if forces.shape != (evaluator.scene.plan.size,):
                 raise ConfigError(f"{run_dir}: result.json's stage {k + 1} best has {forces.size} forces")
-            start = settled_end(evaluator, forces)
+            start = settled_end(evaluator, forces, config.stages[k].hand_over)
         if run_dir is not None:
             path = Path(run_dir) / start_file(k + 1)
             rundir.check_stored_state(path, start.state, f"the start of stage {k + 2}", "cannot replay")
@@ -432,5 +448,5 @@ def stage_evaluator(config: Config, k: int, from_dir: Path | None = None, thread
         for j in range(k):
             stage_cfg = screened(stage_config(config, j), start, config.seed, j)[0]
             with Evaluator(stage_cfg, threads=threads, start=start) as evaluator:
-                start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size))
+                start = settled_end(evaluator, np.zeros(evaluator.scene.plan.size), config.stages[j].hand_over)
     return Evaluator(screened(stage_config(config, k), start, config.seed, k)[0], threads=threads, start=start)
