@@ -118,6 +118,10 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
             '[[stages]]\nname = "up"\nkey_pose = { posture = "crouch", joints = { "L-Knee" = [90.0] } }\n',
             "bad.task.toml: stages[1].key_pose (line 3): give a posture (found for the body) or joint angles, not both",
         ),
+        (
+            '[[stages]]\nname = "up"\nhand_over = "later"\n',
+            "stages[1].hand_over (line 3): Input should be 'held' or 'at_rest'",
+        ),
     ],
     ids=[
         "empty-stages",
@@ -126,6 +130,7 @@ def test_parts_come_from_the_skeletons_roles_and_tree_also_for_a_file_without_ha
         "unknown-key-pose-joint",
         "unknown-key-posture",
         "key-posture-and-joints",
+        "unknown-hand-over",
     ],
 )
 def test_a_bad_task_file_is_one_line_naming_file_and_key_exit_two(task, expected, tmp_path, capfd):
