@@ -346,7 +346,7 @@ def _run_stage(
         scene,
         polished=polished,
         kept=evaluator.motions if keeping else None,
-        hand_over=config.stages[k].hand_over,
+        hand_over=hand_over,
     )
     return run, following
 
