@@ -21,6 +21,7 @@ import numpy as np
 
 from skelevo.config import Config, load_config, stage_config, with_overrides
 from skelevo.errors import ConfigError
+from skelevo.record import RunRecord
 from skelevo.results import jsonable, write_atomic, write_json, write_npy
 from skelevo.skeleton import skeleton_text
 
@@ -84,8 +85,8 @@ def go_on(run_dir: Path, config: Config, max_iterations: int) -> Config:
             value=max_iterations,
         )
     try:
-        succeeded = json.loads((run_dir / "result.json").read_text()).get("success") is True
-    except (OSError, ValueError, AttributeError):  # none yet (interrupted), or unreadable: written again
+        succeeded = RunRecord.load(run_dir).success
+    except ConfigError:  # none yet (interrupted), or unreadable: written again
         succeeded = False
     if succeeded:
         raise ConfigError(
