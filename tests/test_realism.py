@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -107,3 +109,19 @@ def test_the_simulation_measures_the_worse_feet_slide_and_the_jitter_as_the_real
         # the realism measure also counts the step from the start state: within a micrometre here
         assert fitness.foot_slide[k] == pytest.approx(max(measured.foot_slide_m), abs=1e-5)
         assert fitness.jitter[k] == pytest.approx(measured.jitter_rad_s2, rel=1e-9)
+
+
+def test_the_planted_feet_example_stands_slowly_with_its_feet_where_the_crouch_put_them(tmp_path):
+    """docs/examples/floor-sit-planted.task.toml, floor-sit with its stand's tone and burst
+    over 2 s: seed 0's best rises in people's chair time, its worse foot sliding 2.2 cm
+    (the shipped floor-sit's seed 0: 5.8 cm in 1.06 s), for more help than floor-sit's 0.74."""
+    import skelevo
+
+    example = Path(__file__).resolve().parents[1] / "docs" / "examples" / "floor-sit-planted.task.toml"
+    config = skelevo.load_config(task=str(example), seed=0, threads=1)
+    run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
+    best = run.record.document["best"]["realism"]
+    assert run.record.success
+    assert max(best["foot_slide_m"]) <= 0.03 and best["steps"] == 0
+    assert 1.6 <= best["rise_duration_s"] <= 2.0
+    assert best["impulse_bw"] > 1.0
