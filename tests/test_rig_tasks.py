@@ -14,7 +14,7 @@ from skelevo.fitness import distance_to_box
 from skelevo.model import build_model
 from skelevo.rigs import import_rig
 from skelevo.skeleton import load_skeleton
-from skelevo.stages import stage_config, stage_evaluator
+from skelevo.stages import settled_end, stage_config, stage_evaluator
 from skelevo.start_pose import BodyParts, find_start_pose, free_angles
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -179,3 +179,34 @@ def test_a_rig_rolls_onto_its_back_with_its_arms_overhead_and_stalls_with_them_a
         task.write_text(sides.replace(solid, f"self_collision = {str(collide).lower()}\n"))
         reached, facing = _rolled(str(skeleton), str(task), MIXAMO_ROLL)
         assert not reached and low < facing < high, (collide, facing)
+
+
+# The CMU rig at 1.75 m (`skelevo skeleton --from 01_01.bvh`, its units unknown), supine,
+# seed 0: the best sit and the best crouch it learned (N·s per impulse of each active bone).
+CMU_SIT = [2.9404943647579467, 1.2454537334030726, 0.18915174748626865, 0.5112380625003329, 2.902011587627667,
+           3.2005357425025336, 2.281966666873983, 2.65063317374719, 2.0928911558972727, 3.2675015675439814,
+           2.909763301785228]  # fmt: skip
+CMU_CROUCH = [2.120421714785011, 4.1498717686641795, 4.904085061056984, 3.131668858294536, 0.7832104568290605,
+              1.482195454778204, 0.5601188583787349, 1.9915271372526522, 2.0271366772112276, 1.518241547107321,
+              2.744642653560803]  # fmt: skip
+
+
+def test_a_long_legged_rig_rocks_onto_its_feet_into_the_crouch_which_may_lift_it_ten_centimetres(tmp_path):
+    """The CMU rig's legs are 0.58 of its stature (de Leva 0.53): rocking from the sit onto
+    its feet lifts its centre of mass more than 5 cm above the crouch it settles in, the
+    stand's no-throw limit, which failed its supine and prone crouches until stop 28. The
+    crouch stages of supine and prone allow 10 cm; floor-sit's, the default experiment's, 5."""
+    skeleton = tmp_path / "cmu.skeleton.toml"
+    skeleton.write_text(import_rig(CMU)[0])
+    config = load_config(task="supine", skeleton=str(skeleton), threads=1)
+    assert [s.name for s in config.stages] == ["sit", "crouch", "stand"]
+    with Evaluator(stage_config(config, 0), threads=1) as sit:
+        start = settled_end(sit, np.array(CMU_SIT), config.stages[0].hand_over)
+    crouch_config = stage_config(config, 1)
+    assert crouch_config.fitness.max_com_rise == 0.10
+    with Evaluator(crouch_config, threads=1, start=start) as crouch:
+        fitness, _ = evaluate(crouch.simulator, crouch.goal, np.array([CMU_CROUCH]))
+    rise = fitness.peak_com[0] - fitness.final_com[0]
+    assert fitness.standing[0] and fitness.psi[0] == 0.0  # in the crouch: hips in their band, feet and hands down
+    assert 0.05 < rise <= 0.10
+    assert stage_config(load_config(task="floor-sit"), 0).fitness.max_com_rise == 0.05
