@@ -4,7 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
+import skelevo
 from skelevo import realism
+from skelevo.config import stage_config
 from skelevo.evaluator import evaluate
 from skelevo.model import pose_qpos, self_collision_pairs
 
@@ -115,10 +117,16 @@ def test_the_planted_feet_example_stands_slowly_with_its_feet_where_the_crouch_p
     """docs/examples/floor-sit-planted.task.toml, floor-sit with its stand's tone and burst
     over 2 s: seed 0's best rises in people's chair time, its worse foot sliding 2.2 cm
     (the shipped floor-sit's seed 0: 5.8 cm in 1.06 s), for more help than floor-sit's 0.74."""
-    import skelevo
-
     example = Path(__file__).resolve().parents[1] / "docs" / "examples" / "floor-sit-planted.task.toml"
     config = skelevo.load_config(task=str(example), seed=0, threads=1)
+    # It is floor-sit but for the stand's pace: the file cannot drift from the shipped task.
+    shipped = skelevo.load_config(task="floor-sit", seed=0, threads=1)
+    for k, pace in ((0, {}), (1, {"tone": {"ramp_time": 2.0}, "forces": {"dt": 0.1, "burst_scales": [1.5]}})):
+        ours, theirs = stage_config(config, k).model_dump(), stage_config(shipped, k).model_dump()
+        for section, keys in pace.items():
+            assert {key: ours[section][key] for key in keys} == keys
+            ours[section].update({key: theirs[section][key] for key in keys})
+        assert {**ours, "task": None} == {**theirs, "task": None}, k
     run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
     best = run.record.document["best"]["realism"]
     assert run.record.success
