@@ -1,5 +1,7 @@
 import numpy as np
+import pytest
 
+from skelevo.errors import ConfigError
 from skelevo.evaluator import evaluate
 from skelevo.simulation import CONTROL_SPEC, Simulator
 
@@ -128,3 +130,63 @@ def test_a_spread_burst_loads_the_feet_steadily_and_shakes_the_joints_less_than_
     assert abs(lifted["spread"] - lifted["kicks"]) < 0.05  # the same help on average
     assert flicker["spread"] < 0.5 * flicker["kicks"]
     assert shaking["spread"] < 0.2 * shaking["kicks"]
+
+
+def _with_knee_torques(config, interval=(-150.0, 0.0)):
+    from skelevo.config import with_overrides
+
+    return with_overrides(config, {"forces": {"torques": {"Knee:0": list(interval)}}}, "test")
+
+
+def test_a_torque_gene_adds_its_half_sine_to_both_knees_drives_and_no_external_force(config):
+    """A torque gene moves each knee drive's target by torque / kp over the burst's span,
+    so the servo adds that torque; the impulses and the help they count are unchanged."""
+    from skelevo.evaluator import Evaluator
+
+    with Evaluator(_with_knee_torques(config), threads=1) as ev:
+        scene, plan, model = ev.scene, ev.plan, ev.scene.model
+        assert plan.size == plan.impulse_genes + 1 and plan.torque_hinges == (("L-Knee:0", "R-Knee:0"),)
+        genome = plan.sample(np.random.default_rng(3), 1)
+        genome[0, -1] = -120.0  # N·m of knee extension at the peak
+        plain = genome.copy()
+        plain[0, -1] = 0.0
+        moved = (
+            scene.window_controls(genome, scene.window_steps)[0] - scene.window_controls(plain, scene.window_steps)[0]
+        )
+        assert np.all(moved[:, model.nu :] == 0)  # no external force from a torque
+        knees = [model.actuator(h).id for h in ("L-Knee:0", "R-Knee:0")]
+        others = np.setdiff1d(np.arange(model.nu), knees)
+        assert np.all(moved[:, others] == 0)
+        torque = moved[:, knees] * model.actuator_gainprm[knees, 0]  # N·m added to each drive
+        span = plan.span_steps[0]
+        assert np.allclose(torque[:, 0], torque[:, 1])  # both sides alike
+        assert np.all(torque[span] < 0) and np.all(torque[span[-1] + 1 :] == 0)
+        assert np.isclose(torque.min(), -120.0, rtol=1e-3) and abs(torque[span[0], 0]) < 2.0  # a half sine
+        assert ev(genome).impulse_bw[0] == ev(plain).impulse_bw[0] == plan.external_impulse(plain)[0] / (73.0 * 9.81)
+
+
+def test_knee_extension_torques_straighten_the_legs_sooner(config):
+    """The same impulses with the knees driven to extend: the knees open faster during the
+    burst than with the tone alone (the drives' whole torque stays within strength)."""
+    from skelevo.evaluator import Evaluator
+
+    with Evaluator(_with_knee_torques(config), threads=1) as ev:
+        knee = ev.scene.built.hinge_qpos["L-Knee"][0]
+        genome = np.zeros((2, ev.plan.size))
+        genome[1, -1] = -150.0
+        outcome = ev.simulator.run(genome, keep_trajectory=True)
+        mid = int(0.5 / ev.scene.timestep)  # halfway through the 1 s burst
+        angles = [trajectory[mid, 1 + knee] for trajectory in outcome.trajectory]  # state column 0 is the time
+    assert angles[1] < angles[0] - np.radians(5)
+
+
+def test_a_torque_on_a_joint_the_body_lacks_is_one_line_naming_the_key(config):
+    from skelevo.impulses import make_plan
+    from skelevo.skeleton import load_skeleton
+
+    with pytest.raises(ConfigError, match=r"forces\.torques\.Tail:0: expected <joint>:<dof>"):
+        make_plan(
+            load_skeleton(), _with_knee_torques(config).forces.model_copy(update={"torques": {"Tail:0": (0, 1)}}), 0.004
+        )
+    with pytest.raises(ConfigError, match=r"forces\.torques\.Knee:1: Knee has dofs 0..0"):
+        make_plan(load_skeleton(), config.forces.model_copy(update={"torques": {"Knee:1": (0, 1)}}), 0.004)

@@ -221,6 +221,14 @@ class ForcesConfig(_Section):
     instant. True: the burst acts as one constant force over [its start, its start + chi *
     dt) with the same total impulse, so the body is lifted steadily rather than kicked every
     dt (the kicks unload the feet, which then slide, and shake the joints)."""
+    torques: dict[str, Interval] = Field(default_factory=dict)
+    """Joint-torque bursts (not in the paper): one gene per entry and burst, the peak torque
+    in N·m added to a hinge's drive over the burst's span [its start, its start + chi * dt)
+    as a half sine, the drive's whole torque still limited to the joint's strength. Keyed
+    by a hinge ("R-Knee:0") or by a joint without its side ("Knee:0"), whose gene then
+    drives both sides alike. The sign is the hinge's own (flexion +, so extension is
+    negative); scaled by mass / reference_mass like the impulses. The external impulse
+    (help) counts the impulses only: these torques are the body's own."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that
@@ -253,6 +261,14 @@ class ForcesConfig(_Section):
                 _feasible(interval)
             except ValueError as exc:
                 raise ValueError(f"{bone}: {exc}") from None
+        return v
+
+    @field_validator("torques")
+    @classmethod
+    def _torques_ordered(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        for hinge, (lo, hi) in v.items():  # a torque may turn either way
+            if lo > hi:
+                raise ValueError(f"{hinge}: expected [alpha, beta] with alpha <= beta, found [{lo}, {hi}]")
         return v
 
 

@@ -221,7 +221,6 @@ def score(scene: Scene, goal: Goal | StageGoal, genomes: np.ndarray, outcome: Ou
     unsettled = np.where(outcome.settled, 0.0, cfg.unsettled_penalty)
     psi = psi1 + psi2 + psi3 + plausibility + unsettled
     psi = np.where(outcome.diverged | ~np.isfinite(psi), np.inf, psi)
-    chi = scene.config.forces.chi
     weight = scene.built.skeleton.mass * -scene.model.opt.gravity[2]  # N
     return Fitness(
         psi=psi,
@@ -235,7 +234,7 @@ def score(scene: Scene, goal: Goal | StageGoal, genomes: np.ndarray, outcome: Ou
         peak_com=outcome.peak_com,
         final_com=final_com,
         peak_foot_lift=outcome.peak_foot_lift,
-        impulse_bw=chi * np.asarray(genomes).sum(axis=1) / weight,
+        impulse_bw=scene.plan.external_impulse(genomes) / weight,
         foot_slide=outcome.foot_slide,
         jitter=outcome.jitter,
     )

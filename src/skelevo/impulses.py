@@ -43,11 +43,37 @@ class ImpulsePlan:
     steps: np.ndarray
     force_steps: tuple[np.ndarray, ...]
     spread: bool = False
+    torque_hinges: tuple[tuple[str, ...], ...] = ()
+    span_steps: tuple[np.ndarray, ...] = ()
 
     @property
     def size(self) -> int:
-        """Returns the genome length, one gene per active bone per burst."""
+        """Returns the genome length: one gene per active bone per burst, then one per
+        torque entry per burst."""
         return len(self.alpha)
+
+    @property
+    def impulse_genes(self) -> int:
+        """Returns how many of a genome's first genes are impulses (the rest are torques)."""
+        return len(self.steps) * len(self.bones)
+
+    def external_impulse(self, genomes: np.ndarray) -> np.ndarray:
+        """Returns each genome's total external impulse, N·s (n,): chi times its impulse
+        genes; joint torques are internal and not counted."""
+        genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
+        return self.steps.shape[1] * genomes[:, : self.impulse_genes].sum(axis=1)
+
+    def torque_profiles(self, genomes: np.ndarray, burst: int) -> np.ndarray:
+        """Returns the torque of each torque gene on each step of the burst's span, N·m
+        (n x n_steps x n_torques): a half sine peaking at the gene, zero at both ends so
+        that the drives are not jerked."""
+        genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
+        span = self.span_steps[burst]
+        n_torques = len(self.torque_hinges)
+        first = self.impulse_genes + burst * n_torques
+        peak = genomes[:, first : first + n_torques]
+        phase = (span - span[0] + 0.5) / len(span)  # mid-step, so each step carries its share
+        return peak[:, None, :] * np.sin(np.pi * phase)[None, :, None]
 
     def body_impulses(self, genomes: np.ndarray, burst: int = 0) -> np.ndarray:
         """Returns the vertical impulse each bone receives per instant of a burst, N·s.
@@ -125,21 +151,39 @@ def make_plan(skeleton: Skeleton, forces: ForcesConfig, timestep: float) -> Impu
     steps = np.floor(times / timestep + 1e-9).astype(int)
     if len(set(steps[0].tolist())) != forces.chi:
         raise ConfigError(f"forces.dt: {forces.dt:g} s is shorter than the physics timestep {timestep:g} s")
-    if forces.spread:  # the steps whose start lies in [start, start + chi * dt)
-        ends = np.array(starts) + forces.chi * forces.dt
-        force_steps = tuple(
-            np.arange(np.ceil(a / timestep - 1e-9), np.ceil(b / timestep - 1e-9), dtype=int)
-            for a, b in zip(starts, ends, strict=True)
-        )
-    else:
-        force_steps = tuple(steps)
+    ends = np.array(starts) + forces.chi * forces.dt
+    span_steps = tuple(  # the steps whose start lies in [start, start + chi * dt)
+        np.arange(np.ceil(a / timestep - 1e-9), np.ceil(b / timestep - 1e-9), dtype=int)
+        for a, b in zip(starts, ends, strict=True)
+    )
+    force_steps = span_steps if forces.spread else tuple(steps)
     scales = forces.burst_scales or [1.0] * len(starts)
+    torque_hinges = tuple(resolve_hinges(skeleton, key) for key in forces.torques)
+    torque_alpha = scale * np.array([lo for lo, _ in forces.torques.values()], dtype=float)
+    torque_beta = scale * np.array([hi for _, hi in forces.torques.values()], dtype=float)
     return ImpulsePlan(
         bones=bones,
-        alpha=np.concatenate([k * alpha for k in scales]),
-        beta=np.concatenate([k * beta for k in scales]),
+        alpha=np.concatenate([k * alpha for k in scales] + [torque_alpha] * len(starts)),
+        beta=np.concatenate([k * beta for k in scales] + [torque_beta] * len(starts)),
         distribution=distribution,
         steps=steps,
         force_steps=force_steps,
         spread=forces.spread,
+        torque_hinges=torque_hinges,
+        span_steps=span_steps,
     )
+
+
+def resolve_hinges(skeleton: Skeleton, key: str) -> tuple[str, ...]:
+    """Returns the hinges ("<joint>:<k>") a forces.torques key names: "R-Knee:0" itself,
+    "Knee:0" both sides' (L- and R-), or raises ConfigError."""
+    where = f"forces.torques.{key}"
+    joint, _, dof = key.rpartition(":")
+    hinges = {j.name: len(j.dofs) for j in skeleton.joints if j.type == "hinge"}
+    names = [joint] if joint in hinges else [f"{side}{joint}" for side in ("L-", "R-") if f"{side}{joint}" in hinges]
+    if not joint or not names:
+        known = ", ".join(f"{name}:0..{n - 1}" for name, n in hinges.items())
+        raise ConfigError(f"{where}: expected <joint>:<dof> with a hinged joint, one of {known}")
+    if not dof.isdigit() or any(int(dof) >= hinges[name] for name in names):
+        raise ConfigError(f"{where}: {joint} has dofs 0..{hinges[names[0]] - 1}")
+    return tuple(f"{name}:{dof}" for name in names)

@@ -177,7 +177,7 @@ def measure(scene: Scene, states: np.ndarray, genome: np.ndarray) -> Realism:
         jitter_rad_s2=jitter,
         tone_work_J=work,
         tone_work_J_per_kg=work / skeleton.mass,
-        impulse_bw=float(scene.config.forces.chi * np.sum(genome) / weight),
+        impulse_bw=float(scene.plan.external_impulse(genome)[0] / weight),
         excluded_pairs=sorted({tuple(sorted((bone(a), bone(b)))) for a, b in excluded}, key=str),
     )
 

@@ -10,7 +10,8 @@ does not depend on which batch or thread it ran in, and a replay is bit-identica
 Controls per step are [tone targets (nu), xfrc_applied (6 x nbody)]: the tone's targets
 move linearly from the seated to the standing pose over ``tone.ramp_time`` from
 ``forces.tau``; the impulses of Eq. (1) are vertical xfrc forces on their steps (or, with
-``forces.spread``, on every step of their burst's span).
+``forces.spread``, on every step of their burst's span); ``forces.torques`` move their
+drives' targets over the burst's span.
 """
 
 from __future__ import annotations
@@ -86,6 +87,14 @@ class Scene:
             ctrl = self.seated_ctrl + progress[:, None] * (self.standing_ctrl - self.seated_ctrl)
         controls = np.zeros((n, nstep, model.nu + 6 * model.nbody))
         controls[:, :, : model.nu] = ctrl
+        # A joint-torque burst moves its drive's target by torque / kp: the servo then adds
+        # that torque, its whole torque still clamped to the joint's strength.
+        for burst, steps in enumerate(plan.span_steps if plan.torque_hinges else ()):
+            torques, keep = plan.torque_profiles(genomes, burst), steps < nstep  # N·m
+            for gene, hinges in enumerate(plan.torque_hinges):
+                for actuator in (model.actuator(hinge).id for hinge in hinges):
+                    kp = model.actuator_gainprm[actuator, 0]
+                    controls[:, steps[keep], actuator] += torques[:, keep, gene] / kp
         # xfrc layout: per body (world first) force xyz then torque xyz; z force is index 2.
         z_columns = model.nu + 6 * self.built.body_ids + 2
         for burst, steps in enumerate(plan.force_steps):
