@@ -133,3 +133,27 @@ def test_the_planted_feet_example_stands_slowly_with_its_feet_where_the_crouch_p
     assert max(best["foot_slide_m"]) <= 0.03 and best["steps"] == 0
     assert 1.6 <= best["rise_duration_s"] <= 2.0
     assert best["impulse_bw"] > 1.0
+
+
+def test_the_push_example_trades_help_for_the_bodys_own_torques_when_polished(tmp_path):
+    """docs/examples/floor-sit-push.task.toml, floor-sit whose stand also evolves joint-torque
+    bursts, polished 20 iterations: seed 0's polished best needs a fifth less help than at
+    its first success, its shoulders pushing with their whole extension strength, its feet
+    sliding less than floor-sit's (5.8 cm for seed 0)."""
+    example = Path(__file__).resolve().parents[1] / "docs" / "examples" / "floor-sit-push.task.toml"
+    config = skelevo.load_config(task=str(example), seed=0, threads=1)
+    shipped = skelevo.load_config(task="floor-sit", seed=0, threads=1)
+    for k in (0, 1):  # floor-sit but for the stand's torques and the polish: it cannot drift
+        ours, theirs = stage_config(config, k).model_dump(), stage_config(shipped, k).model_dump()
+        assert ours["evolution"]["polish"] == 20 and bool(ours["forces"].pop("torques")) == (k == 1)
+        theirs["forces"].pop("torques")
+        ours["evolution"]["polish"] = theirs["evolution"]["polish"]
+        assert {**ours, "task": None} == {**theirs, "task": None}, k
+    run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
+    document = run.record.document
+    best, before = document["best"], document["polish"]["before"]["best"]
+    assert run.record.success and best["standing"]
+    assert document["polish"]["after"]["best_impulse_bw"] <= 0.85 * before["realism"]["impulse_bw"]
+    shoulders = best["forces_Ns"][len(document["active_bones"])]  # the first gene after the impulses
+    assert shoulders == pytest.approx(-127.0)  # at the bound: the whole extension strength
+    assert max(best["realism"]["foot_slide_m"]) <= 0.04 and best["realism"]["steps"] == 0
