@@ -228,7 +228,9 @@ class ForcesConfig(_Section):
     by a hinge ("R-Knee:0") or by a joint without its side ("Knee:0"), whose gene then
     drives both sides alike. The sign is the hinge's own (flexion +, so extension is
     negative); scaled by mass / reference_mass like the impulses. The external impulse
-    (help) counts the impulses only: these torques are the body's own."""
+    (help) counts the impulses only: these torques are the body's own. In a genome (and
+    result.json's forces_Ns, where they are N·m) these genes follow the impulses', in
+    this table's order."""
     propagation: Literal["bone", "descendants"] = "descendants"
     """'bone': each impulse acts at the bone's centre of mass. 'descendants': it is shared
     over the bone and its forward sequence in proportion to mass (the paper's reading that

@@ -10,6 +10,10 @@ its span [tau, tau + chi * dt), carrying the same total impulse: the body is lif
 steadily instead of kicked every dt, so the loaded feet are not unloaded for a few steps
 after each kick (when they slide), and the joints do not shake at 1 / dt
 (docs/method.md, "Spread bursts").
+
+With ``forces.torques`` (not in the paper) the genome also carries joint-torque bursts:
+one peak torque per entry and burst, added to the joint's drive over the burst's span
+(docs/method.md, "Joint-torque bursts"). They are the body's own, not external help.
 """
 
 from __future__ import annotations
@@ -34,6 +38,9 @@ class ImpulsePlan:
     steps: the physics step index of each of the chi impulses of each burst (n_bursts x chi).
     force_steps: per burst, the steps on which its force acts: its impulses' steps, or
     with ``spread`` every step of its span.
+    torque_hinges: per ``forces.torques`` entry, the hinges its gene drives; these genes
+    follow the impulses', one block per burst (n_bursts * n_torques genes, N·m).
+    span_steps: per burst, every step of its span [start, start + chi * dt).
     """
 
     bones: tuple[int, ...]
@@ -110,7 +117,7 @@ class ImpulsePlan:
         return max(int(steps[-1]) for steps in self.force_steps)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """Returns n genomes drawn uniformly from the feasible intervals, (n x n_active)."""
+        """Returns n genomes drawn uniformly from the feasible intervals, (n x size)."""
         return rng.uniform(self.alpha, self.beta, size=(n, self.size))
 
 
