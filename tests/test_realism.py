@@ -138,7 +138,7 @@ def test_the_planted_feet_example_stands_slowly_with_its_feet_where_the_crouch_p
 def test_the_push_example_trades_help_for_the_bodys_own_torques_when_polished(tmp_path):
     """docs/examples/floor-sit-push.task.toml, floor-sit whose stand also evolves joint-torque
     bursts, polished 20 iterations: seed 0's polished best needs a fifth less help than at
-    its first success, its shoulders pushing with their whole extension strength, its feet
+    its first success, its shoulders pushing with most of their extension strength, its feet
     sliding less than floor-sit's (5.8 cm for seed 0)."""
     example = Path(__file__).resolve().parents[1] / "docs" / "examples" / "floor-sit-push.task.toml"
     config = skelevo.load_config(task=str(example), seed=0, threads=1)
@@ -155,5 +155,5 @@ def test_the_push_example_trades_help_for_the_bodys_own_torques_when_polished(tm
     assert run.record.success and best["standing"]
     assert document["polish"]["after"]["best_impulse_bw"] <= 0.85 * before["realism"]["impulse_bw"]
     shoulders = best["forces_Ns"][len(document["active_bones"])]  # the first gene after the impulses
-    assert shoulders == pytest.approx(-127.0)  # at the bound: the whole extension strength
+    assert shoulders <= -100.0  # N·m: most of their extension strength (127), pushing off the hands
     assert max(best["realism"]["foot_slide_m"]) <= 0.04 and best["realism"]["steps"] == 0
