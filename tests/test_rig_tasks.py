@@ -210,3 +210,16 @@ def test_a_long_legged_rig_rocks_onto_its_feet_into_the_crouch_which_may_lift_it
     assert fitness.standing[0] and fitness.psi[0] == 0.0  # in the crouch: hips in their band, feet and hands down
     assert 0.05 < rise <= 0.10
     assert stage_config(load_config(task="floor-sit"), 0).fitness.max_com_rise == 0.05
+
+
+def test_the_khronos_figure_stands_from_the_papers_crouch_with_its_own_joint_torques(figure, tmp_path):
+    # From the paper's hand-set crouch the figure's random vectors rock it back off its feet:
+    # 0 of 60 stand, and no seed of 0-7 in 40 iterations. With the joint-torque genes of
+    # docs/examples/joint-torques.toml, 2 of 60 and 8 of 8 seeds; seed 1 in 10 iterations.
+    import skelevo
+
+    example = ROOT / "docs" / "examples" / "joint-torques.toml"
+    config = load_config(example, task="crouch", skeleton=figure, seed=1, threads=1)
+    assert list(config.forces.torques) == ["Shoulder:0", "Elbow:0", "Spine2:0", "Hip:0", "Knee:0", "Ankle:0"]
+    run = skelevo.run(config, out=tmp_path / "run", render=False, export=False)
+    assert run.record.success and run.record.iterations <= 20
