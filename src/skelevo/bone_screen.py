@@ -39,7 +39,8 @@ def screen_bones(
     )
     with Evaluator(every, start=start) as evaluator:
         plan = evaluator.plan
-        scale = keep / n_bones
+        # Every bone pushes, so each a keep / n_bones share; joint torques (forces.torques) as they are.
+        scale = np.where(np.arange(plan.size) < plan.impulse_genes, keep / n_bones, 1.0)
         genomes = rng.uniform(scale * plan.alpha, scale * plan.beta, size=(config.forces.screen_vectors, plan.size))
         psi = np.concatenate([evaluator(genomes[i : i + 100]).psi for i in range(0, len(genomes), 100)])
     psi = np.where(np.isfinite(psi), psi, np.nanmax(psi[np.isfinite(psi)], initial=10.0) + 1.0)
