@@ -185,8 +185,6 @@ def test_a_torque_on_a_joint_the_body_lacks_is_one_line_naming_the_key(config):
     from skelevo.skeleton import load_skeleton
 
     with pytest.raises(ConfigError, match=r"forces\.torques\.Tail:0: expected <joint>:<dof>"):
-        make_plan(
-            load_skeleton(), _with_knee_torques(config).forces.model_copy(update={"torques": {"Tail:0": (0, 1)}}), 0.004
-        )
+        make_plan(load_skeleton(), config.forces.model_copy(update={"torques": {"Tail:0": (0, 1)}}), 0.004)
     with pytest.raises(ConfigError, match=r"forces\.torques\.Knee:1: Knee has dofs 0..0"):
         make_plan(load_skeleton(), config.forces.model_copy(update={"torques": {"Knee:1": (0, 1)}}), 0.004)

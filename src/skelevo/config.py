@@ -258,26 +258,33 @@ class ForcesConfig(_Section):
     @field_validator("intervals")
     @classmethod
     def _intervals_ordered(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
-        for bone, interval in v.items():
-            try:
-                _feasible(interval)
-            except ValueError as exc:
-                raise ValueError(f"{bone}: {exc}") from None
-        return v
+        return _each_interval(v, _feasible)
 
     @field_validator("torques")
     @classmethod
     def _torques_ordered(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
-        for hinge, (lo, hi) in v.items():  # a torque may turn either way
-            if lo > hi:
-                raise ValueError(f"{hinge}: expected [alpha, beta] with alpha <= beta, found [{lo}, {hi}]")
-        return v
+        return _each_interval(v, _ordered)  # a torque may turn either way: ordered, of any sign
 
 
-def _feasible(v: tuple[float, float]) -> tuple[float, float]:
+def _each_interval(v: dict[str, tuple[float, float]], check) -> dict[str, tuple[float, float]]:
+    """Returns v after check(interval) on each entry; its error names the entry's key."""
+    for key, interval in v.items():
+        try:
+            check(interval)
+        except ValueError as exc:
+            raise ValueError(f"{key}: {exc}") from None
+    return v
+
+
+def _ordered(v: tuple[float, float]) -> tuple[float, float]:
     lo, hi = v
     if lo > hi:
         raise ValueError(f"expected [alpha, beta] with alpha <= beta, found [{lo}, {hi}]")
+    return v
+
+
+def _feasible(v: tuple[float, float]) -> tuple[float, float]:
+    lo, _ = _ordered(v)
     if lo < 0:
         raise ValueError(f"impulses are upwards (Eq. 1), so expected alpha >= 0, found {lo}")
     return v
